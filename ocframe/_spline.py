@@ -187,6 +187,10 @@ def _locate(N: int, T: float, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         )
     h = T / N
     u = np.clip(t, 0.0, T) / h
+    # A knot computed as k*h (e.g. by knots()) can land a few ulps below k after dividing by h;
+    # snap such values so that the knot really belongs to the piece on its right.
+    r = np.rint(u)
+    u = np.where(np.abs(u - r) <= 8 * np.finfo(float).eps * np.maximum(r, 1.0), r, u)
     j = np.clip(np.floor(u).astype(int), 0, N - 1)
     s = np.clip(u - j, 0.0, 1.0)
     return t, j, s

@@ -1,0 +1,86 @@
+"""Initial guesses: what a parameterization starts its variables from.
+
+The problem's ``[guess]`` table (all keys optional)::
+
+    initial = { deg = [87, 0, ...] }   # posture at t = 0 (radians as a plain list)
+    final = [...]                      # posture at t = T
+    postures = [ { t = 0.5, q = { deg = [...] } } ]   # more postures, piecewise-linear in time
+    from = "results/free-a1"           # a saved solution directory (relative to the problem file)
+
+or a Solution object passed to ``solve(..., guess=solution)`` (continuation). With no guess, every
+joint stays at zero.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import OcframeError
+
+
+def _angles(value, n, where):
+    if isinstance(value, dict) and set(value) == {"deg"}:
+        value = [math.radians(v) for v in value["deg"]]
+    if not (isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) for v in value)):
+        raise OcframeError(f"[guess] {where}: expected {n} joint angles (a list, or {{ deg = [...] }}), "
+                           f"given {value!r}")
+    return np.asarray(value, float)
+
+
+def guess_trajectory(ctx):
+    """A function t -> (q, qd, qdd), arrays (len(t), n), from ctx.guess."""
+    g, n, T = ctx.guess, len(ctx.q), ctx.duration
+    if g is None or (isinstance(g, dict) and not g):
+        return lambda t: tuple(np.zeros((len(np.atleast_1d(t)), n)) for _ in range(3))
+    if not isinstance(g, dict):  # a Solution
+        return _from_solution(g, T)
+    unknown = set(g) - {"initial", "final", "postures", "from"}
+    if unknown:
+        raise OcframeError(f"[guess]: unknown key {sorted(unknown)[0]!r}; the keys are initial, final, "
+                           "postures, from")
+    if "from" in g:
+        from ._solve import Solution
+
+        path = Path(g["from"])
+        if not path.is_absolute():
+            path = Path(getattr(ctx, "problem_dir", ".")) / path
+        return _from_solution(Solution.load(path), T)
+    knots_t, knots_q = [], []
+    if "initial" in g:
+        knots_t.append(0.0)
+        knots_q.append(_angles(g["initial"], n, "initial"))
+    for k, p in enumerate(g.get("postures", [])):
+        knots_t.append(float(p["t"]))
+        knots_q.append(_angles(p["q"], n, f"postures[{k}].q"))
+    if "final" in g:
+        knots_t.append(T)
+        knots_q.append(_angles(g["final"], n, "final"))
+    if not knots_t:
+        knots_q = [np.zeros(n)]
+        knots_t = [0.0]
+    order = np.argsort(knots_t)
+    kt, kq = np.asarray(knots_t)[order], np.asarray(knots_q)[order]
+    if len(kt) == 1:
+        return lambda t: (np.tile(kq[0], (len(np.atleast_1d(t)), 1)),
+                          np.zeros((len(np.atleast_1d(t)), n)), np.zeros((len(np.atleast_1d(t)), n)))
+
+    def f(t):
+        t = np.atleast_1d(np.asarray(t, float))
+        q = np.stack([np.interp(t, kt, kq[:, j]) for j in range(n)], -1)
+        seg = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, len(kt) - 2)
+        qd = (kq[seg + 1] - kq[seg]) / (kt[seg + 1] - kt[seg])[:, None]
+        return q, qd, np.zeros_like(q)
+
+    return f
+
+
+def _from_solution(sol, T):
+    scale = float(sol.duration) / T
+
+    def f(t):
+        tr = sol.trajectory(np.clip(np.atleast_1d(t) * scale, 0, sol.duration))
+        return np.asarray(tr["q"]), np.asarray(tr["qd"]) * scale, np.asarray(tr["qdd"]) * scale**2
+
+    return f

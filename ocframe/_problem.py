@@ -1,0 +1,156 @@
+"""Problem files: TOML into plain dataclasses.
+
+::
+
+    model = "gymnast.toml"          # path relative to this file
+    duration = "$T"                 # seconds; "$name" refers to [parameters]
+
+    [parameters]                    # named values; `ocframe solve --set name=value` overrides them
+    T = 1.0
+    alpha = 0.01
+
+    [parameterization]
+    plugin = "spline-c3"            # any ocframe.parameterizations plugin
+    N = 20                          # ...and its options
+
+    [cost]
+    plugin = "mixed"
+    alpha = "$alpha"
+
+    [[constraints]]                 # any number of ocframe.constraints plugins
+    plugin = "torque-bounds"
+    enabled = "$safeguards"         # optional: false drops the table
+    ...
+
+    [guess]                         # initial guess (see ocframe._guess)
+    [solver]                        # hessian = "exact" | "limited-memory"; [solver.ipopt] options
+
+Every error names the file, the key and the fix.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ._errors import OcframeError
+
+_TOP = {"model", "duration", "parameters", "parameterization", "cost", "constraints", "guess",
+        "solver", "name", "description"}
+
+
+@dataclass
+class PluginSpec:
+    plugin: str
+    options: dict
+    where: str  # e.g. "free.toml: [[constraints]] #2 (joint-range)"
+
+
+@dataclass
+class Problem:
+    path: Path
+    name: str
+    model_path: Path
+    duration: float
+    parameters: dict
+    parameterization: PluginSpec
+    cost: PluginSpec
+    constraints: list[PluginSpec] = field(default_factory=list)
+    guess: dict = field(default_factory=dict)
+    solver: dict = field(default_factory=dict)
+
+
+def parse_value(text: str):
+    """A --set value: TOML syntax (1.5, true, "x", [1, 2]); a bare word is a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_overrides(items) -> dict:
+    out = {}
+    for item in items or ():
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise OcframeError(f"--set {item!r}: expected name=value, e.g. --set alpha=0.01")
+        out[name.strip()] = parse_value(value.strip())
+    return out
+
+
+def _resolve(value, params, where):
+    if isinstance(value, str) and value.startswith("$"):
+        key = value[1:]
+        if key not in params:
+            raise OcframeError(f"{where}: refers to parameter {key!r}, which [parameters] does not define "
+                               f"(defined: {', '.join(params) or 'none'}); add it to [parameters]")
+        return params[key]
+    if isinstance(value, dict):
+        return {k: _resolve(v, params, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list):
+        return [_resolve(v, params, f"{where}[{i}]") for i, v in enumerate(value)]
+    return value
+
+
+def _spec(table, where, params) -> PluginSpec:
+    if not isinstance(table, dict):
+        raise OcframeError(f"{where}: expected a table with a 'plugin' key")
+    if "plugin" not in table or not isinstance(table["plugin"], str):
+        raise OcframeError(f"{where}: missing 'plugin' (the name of the plugin to use; "
+                           "`ocframe plugins` lists them)")
+    opts = {k: v for k, v in table.items() if k not in ("plugin", "enabled")}
+    return PluginSpec(table["plugin"], _resolve(opts, params, where), f"{where} ({table['plugin']})")
+
+
+def load_problem(path, overrides: dict | None = None) -> Problem:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise OcframeError(f"problem file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise OcframeError(f"{path}: not valid TOML: {exc}") from None
+    name = path.name
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise OcframeError(f"{name}: unknown key {unknown[0]!r}; the keys are {', '.join(sorted(_TOP))}")
+    params = dict(data.get("parameters", {}))
+    for key, value in (overrides or {}).items():
+        if key not in params:
+            raise OcframeError(f"{name}: --set {key}: no such parameter; [parameters] defines "
+                               f"{', '.join(params) or 'nothing'}")
+        if type(params[key]) is float and type(value) is int:
+            value = float(value)
+        if type(value) is not type(params[key]):
+            raise OcframeError(f"{name}: --set {key}={value!r}: expected a {type(params[key]).__name__} "
+                               f"like the default {params[key]!r}")
+        params[key] = value
+    for key in ("model", "parameterization", "cost"):
+        if key not in data:
+            raise OcframeError(f"{name}: missing key {key!r}")
+    model_path = (path.parent / _resolve(data["model"], params, f"{name}: model")).resolve()
+    if not model_path.exists():
+        raise OcframeError(f"{name}: model: file {model_path} does not exist")
+    duration = _resolve(data.get("duration", None), params, f"{name}: duration")
+    if not isinstance(duration, (int, float)) or isinstance(duration, bool) or duration <= 0:
+        raise OcframeError(f"{name}: duration: expected a positive number of seconds, given {duration!r}")
+    constraints = []
+    for k, table in enumerate(data.get("constraints", []), start=1):
+        where = f"{name}: [[constraints]] #{k}"
+        enabled = _resolve(table.get("enabled", True), params, f"{where}.enabled")
+        if not isinstance(enabled, bool):
+            raise OcframeError(f"{where}.enabled: expected true or false, given {enabled!r}")
+        if enabled:
+            constraints.append(_spec(table, where, params))
+    return Problem(
+        path=path,
+        name=data.get("name", path.stem),
+        model_path=model_path,
+        duration=float(duration),
+        parameters=params,
+        parameterization=_spec(data["parameterization"], f"{name}: [parameterization]", params),
+        cost=_spec(data["cost"], f"{name}: [cost]", params),
+        constraints=constraints,
+        guess=_resolve(data.get("guess", {}), params, f"{name}: [guess]"),
+        solver=_resolve(data.get("solver", {}), params, f"{name}: [solver]"),
+    )

@@ -1,0 +1,400 @@
+"""``solve(problem) -> Solution``: build the Pyomo model, hand it to Ipopt, keep everything.
+
+A failed or interrupted solve is data, not an exception: it returns a Solution with
+``success = False`` and Ipopt's own status, which ``save`` writes like any other. Bad input raises
+:class:`ocframe.OcframeError` before Ipopt starts.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+
+from . import _registry
+from ._errors import OcframeError
+from ._model import load_model
+from ._nlp import OcframeNLP
+from ._problem import Problem, load_problem
+from ._transcription import Transcription, add_contribution, add_dynamics, set_objective
+from .protocols import Contribution, Context, check_options
+
+#: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
+DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes",
+                 "mu_strategy": "adaptive"}
+
+SAMPLES_PER_INTERVAL = 50
+
+
+@dataclass
+class Built:
+    problem: Problem
+    ctx: Context
+    transcription: Transcription
+    contributions: dict  # block name -> (PluginSpec, Contribution, families)
+    build_time: float
+
+
+def _torque_limits(problem, model):
+    for spec in problem.constraints:
+        if spec.plugin == "torque-bounds":
+            lo, hi = spec.options.get("lower"), spec.options.get("upper")
+            if lo is None or hi is None:
+                continue
+            n = model.n_dof
+            lo = [lo] * n if not isinstance(lo, list) else lo
+            hi = [hi] * n if not isinstance(hi, list) else hi
+            if len(lo) == n and len(hi) == n:
+                return {j: (float(a), float(b)) for j, a, b in zip(model.joint_names, lo, hi)}
+    return {}
+
+
+def build(problem: Problem, guess=None) -> Built:
+    """The Pyomo model of a problem (see ocframe._transcription for its layout)."""
+    t0 = time.perf_counter()
+    model = load_model(problem.model_path)
+    ctx = Context(model, problem.duration, torque_limits=_torque_limits(problem, model),
+                  parameters=problem.parameters)
+    ctx.guess = guess if guess is not None else problem.guess
+    ctx.problem_dir = problem.path.parent
+
+    spec = problem.parameterization
+    plugin = _registry.load("parameterizations", spec.plugin)
+    ctx.plugin = spec.plugin
+    tr = plugin.build(ctx, check_options(plugin, spec.options, spec.where))
+    add_dynamics(ctx, tr)
+    contributions = {}
+    for k, cspec in enumerate(problem.constraints, start=1):
+        cplug = _registry.load("constraints", cspec.plugin)
+        ctx.plugin = cspec.plugin
+        contrib = cplug.build(ctx, check_options(cplug, cspec.options, cspec.where))
+        name = f"c{k}_{cspec.plugin.replace('-', '_')}"
+        fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where)
+        contributions[name] = (cspec, contrib, fams)
+    cost_plugin = _registry.load("costs", problem.cost.plugin)
+    ctx.plugin = problem.cost.plugin
+    contrib = cost_plugin.build(ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where))
+    fams, terms = add_contribution(ctx, tr, "cost", contrib, problem.cost.where)
+    contributions["cost"] = (problem.cost, contrib, fams)
+    set_objective(tr, terms)
+    return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
+
+
+class _Interrupt:
+    """Ctrl-C stops Ipopt at the end of its iteration (status User_Requested_Stop), so the iterate
+    reached so far is returned and saved instead of lost."""
+
+    def __init__(self):
+        self.hit = False
+
+    def __enter__(self):
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread
+            self._old = None
+        return self
+
+    def _handler(self, *_):
+        self.hit = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
+    """Solve a problem (a Problem or the path of a problem file). ``progress(it, obj, inf_pr,
+    inf_du)`` is called at each Ipopt iteration; ``guess`` may be a Solution to start from."""
+    if not isinstance(problem, Problem):
+        problem = load_problem(problem, overrides)
+    built = build(problem, guess)
+    return solve_built(built, progress=progress)
+
+
+def solve_built(built: Built, progress=None) -> "Solution":
+    from pyomo.contrib.pynumero.interfaces.cyipopt_interface import CyIpoptNLP
+
+    solver = dict(built.problem.solver)
+    hessian = solver.pop("hessian", "exact")
+    if hessian not in ("exact", "limited-memory"):
+        raise OcframeError(f"{built.problem.path.name}: [solver] hessian: expected \"exact\" or "
+                           f"\"limited-memory\", given {hessian!r}")
+    ipopt_opts = dict(DEFAULT_IPOPT)
+    ipopt_opts.update(solver.pop("ipopt", {}))
+    if solver:
+        raise OcframeError(f"{built.problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
+                           "the keys are hessian and ipopt")
+    if hessian == "limited-memory":
+        ipopt_opts["hessian_approximation"] = "limited-memory"
+    nlp = OcframeNLP(built.transcription.model, hessian=(hessian == "exact"))
+    stop = _Interrupt()
+    history = []
+
+    def callback(_nlp, alg_mod, it, obj, inf_pr, inf_du, *rest):
+        history.append((it, obj, inf_pr, inf_du))
+        if progress is not None:
+            progress(it, obj, inf_pr, inf_du)
+        return not stop.hit
+
+    cy = CyIpoptNLP(nlp, intermediate_callback=callback)
+    for key, value in ipopt_opts.items():
+        try:
+            cy.add_option(key, value)
+        except (TypeError, ValueError) as exc:
+            raise OcframeError(f"{built.problem.path.name}: [solver.ipopt] {key} = {value!r}: "
+                               f"Ipopt rejects it ({exc})") from None
+    t0 = time.perf_counter()
+    nlp.eval_time = 0.0
+    with stop:
+        x, info = cy.solve(nlp.init_primals())
+    wall = time.perf_counter() - t0
+    nlp.load_into_model(x)
+    return _solution(built, nlp, info, wall, history, hessian, interrupted=stop.hit)
+
+
+def _status_msg(info):
+    msg = info.get("status_msg", b"")
+    return msg.decode() if isinstance(msg, bytes) else str(msg)
+
+
+def _solution(built, nlp, info, wall, history, hessian, interrupted):
+    tr, ctx, model = built.transcription, built.ctx, built.ctx.model
+    status = int(info["status"])
+    # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
+    success = status == 0
+    mult = np.asarray(info["mult_g"], float)
+    multipliers = {}
+    for fd, idx, row0 in nlp._families:
+        P, m = len(fd.inputs), fd.family.n_out
+        multipliers[fd.name] = {"t": tr.times[fd.points].tolist(), "labels": list(fd.labels),
+                                "values": mult[row0:row0 + P * m].reshape(P, m).tolist()}
+    sol = Solution(
+        problem=built.problem.name,
+        success=success,
+        status=status,
+        status_msg=_status_msg(info),
+        message="interrupted by the user" if interrupted else _status_msg(info),
+        iterations=len(history) - 1 if history else 0,
+        wall_time_s=wall,
+        eval_time_s=nlp.eval_time,
+        build_time_s=built.build_time,
+        objective=float(info["obj_val"]),
+        parameters=dict(built.problem.parameters),
+        parameterization=dict(tr.info),
+        hessian=hessian,
+        joint_names=list(model.joint_names),
+        duration=ctx.duration,
+        knots=tr.knots.tolist(),
+        multipliers=multipliers,
+        history=history,
+    )
+    sol._sample = lambda t: _sample(built, t)
+    sol._built = built
+    # Cost terms as optimized (Pyomo's own value of each term's Expression).
+    costs = {"J": sol.objective}
+    for coef, comp in built.transcription.model.objective._ocframe_terms:
+        costs[comp.local_name] = float(pyo.value(comp))
+    sol.costs = costs
+    grid = sol.grid()
+    traj = sol.trajectory(grid)
+    sol.initial_kinetic_energy = float(model.energy(traj["q"][0], traj["qd"][0])[0])
+    violations = {}
+    for name, (spec, contrib, fams) in built.contributions.items():
+        if contrib.report is not None:
+            extra = contrib.report(sol, traj)
+            for k, v in (extra or {}).items():
+                if k.startswith("violation:"):
+                    violations[k.split(":", 1)[1]] = v
+                else:
+                    sol.costs[k] = v
+    sol.violations = violations
+    return sol
+
+
+def _sample(built, t):
+    t = np.asarray(t, float)
+    out = built.transcription.sample(t)
+    model = built.ctx.model
+    out["t"] = t
+    out["wrench"] = model.root_wrench(out["q"], out["qd"], out["qdd"])
+    return out
+
+
+@dataclass
+class Solution:
+    """The result of a solve. Leads with success, status (Ipopt's code) and status_msg (Ipopt's
+    message, verbatim). ``trajectory(t)`` gives q, qd, qdd, tau, the root wrench and every column a
+    plugin adds, on any time grid (exact from the parameterization while the solve is in memory; a
+    loaded solution interpolates its saved grid)."""
+
+    problem: str
+    success: bool
+    status: int
+    status_msg: str
+    message: str
+    iterations: int
+    wall_time_s: float
+    eval_time_s: float
+    build_time_s: float
+    objective: float
+    parameters: dict
+    parameterization: dict
+    hessian: str
+    joint_names: list
+    duration: float
+    knots: list
+    multipliers: dict = field(default_factory=dict)
+    history: list = field(default_factory=list)
+    costs: dict = field(default_factory=dict)
+    violations: dict = field(default_factory=dict)
+    initial_kinetic_energy: float = math.nan
+    extra: dict = field(default_factory=dict)
+
+    def __repr__(self):
+        return (f"Solution(success={self.success}, status={self.status} {self.status_msg!r}, "
+                f"J={self.objective:.6g}, iterations={self.iterations}, wall_time={self.wall_time_s:.2f}s)")
+
+    def grid(self, per_interval=SAMPLES_PER_INTERVAL):
+        """Time grid with ``per_interval`` samples per subinterval between knots (knots included)."""
+        k = np.asarray(self.knots, float)
+        pieces = [np.linspace(a, b, per_interval, endpoint=False) for a, b in zip(k[:-1], k[1:])]
+        return np.concatenate(pieces + [k[-1:]])
+
+    def trajectory(self, t=None) -> dict:
+        if t is None:
+            t = self.grid()
+        sample = getattr(self, "_sample", None)
+        if sample is not None:
+            out = sample(t)
+            built = self._built
+            for name, (spec, contrib, fams) in built.contributions.items():
+                cols = getattr(contrib, "columns", None)
+                if cols is not None:
+                    out.update(cols(out))
+            return out
+        return self._interpolate(np.asarray(t, float))
+
+    def _interpolate(self, t):
+        saved = self._saved
+        out = {"t": t}
+        for key, arr in saved.items():
+            if key == "t":
+                continue
+            arr = np.asarray(arr)
+            if arr.ndim == 1:
+                out[key] = np.interp(t, saved["t"], arr)
+            else:
+                out[key] = np.stack([np.interp(t, saved["t"], arr[:, j]) for j in range(arr.shape[1])], -1)
+        return out
+
+    # ---- files --------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        d = {
+            "status": self.status_msg,
+            "status_code": self.status,
+            "success": self.success,
+            "message": self.message,
+            "iterations": self.iterations,
+            "wall_time_s": self.wall_time_s,
+            "eval_time_s": self.eval_time_s,
+            "build_time_s": self.build_time_s,
+            "problem": self.problem,
+            "parameters": self.parameters,
+            "parameterization": self.parameterization,
+            "hessian": self.hessian,
+            "objective": self.objective,
+            **{k: v for k, v in self.costs.items()},
+            "initial_kinetic_energy": self.initial_kinetic_energy,
+            "violations": self.violations,
+            "joint_names": self.joint_names,
+            "duration": self.duration,
+            "knots": self.knots,
+            "multipliers": self.multipliers,
+            "history": self.history,
+            **self.extra,
+        }
+        return d
+
+    def save(self, directory) -> Path:
+        """solution.json + trajectory.csv (columns t, q_*, qd_*, qdd_*, tau_*, then plugin columns)."""
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        traj = self.trajectory()
+        header, cols = ["t"], [np.asarray(traj["t"])]
+        for key in ("q", "qd", "qdd", "tau"):
+            for j, name in enumerate(self.joint_names):
+                header.append(f"{key}_{name}")
+                cols.append(np.asarray(traj[key])[:, j])
+        for key, arr in traj.items():
+            if key in ("t", "q", "qd", "qdd", "tau", "wrench"):
+                continue
+            if np.ndim(arr) == 1:
+                header.append(key)
+                cols.append(np.asarray(arr))
+        for k, label in enumerate(("F_x", "F_y", "M_z")):
+            header.append(f"root_{label}")
+            cols.append(np.asarray(traj["wrench"])[:, k])
+        table = np.column_stack(cols)
+        np.savetxt(directory / "trajectory.csv", table, delimiter=",", header=",".join(header),
+                   comments="", fmt="%.12g")
+        (directory / "solution.json").write_text(json.dumps(_jsonable(self.to_dict()), indent=1))
+        return directory
+
+    @classmethod
+    def load(cls, directory) -> "Solution":
+        directory = Path(directory)
+        try:
+            d = json.loads((directory / "solution.json").read_text())
+            raw = np.genfromtxt(directory / "trajectory.csv", delimiter=",", names=True)
+        except FileNotFoundError as exc:
+            raise OcframeError(f"{directory}: not a saved solution ({exc.filename} missing)") from None
+        known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "eval_time_s",
+                 "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
+                 "initial_kinetic_energy", "violations", "joint_names", "duration", "knots",
+                 "multipliers", "history"}
+        sol = cls(problem=d["problem"], success=d["success"], status=d["status_code"],
+                  status_msg=d["status"], message=d["message"], iterations=d["iterations"],
+                  wall_time_s=d["wall_time_s"], eval_time_s=d["eval_time_s"],
+                  build_time_s=d["build_time_s"], objective=d["objective"], parameters=d["parameters"],
+                  parameterization=d["parameterization"], hessian=d["hessian"],
+                  joint_names=d["joint_names"], duration=d["duration"], knots=d["knots"],
+                  multipliers=d["multipliers"], history=d["history"],
+                  violations=d.get("violations", {}),
+                  initial_kinetic_energy=d["initial_kinetic_energy"])
+        cost_keys = [k for k in d if k not in known and (k == "J" or k.startswith("J_"))]
+        sol.costs = {k: d[k] for k in cost_keys}
+        sol.extra = {k: d[k] for k in d if k not in known and k not in cost_keys}
+        names = raw.dtype.names
+        saved = {"t": raw["t"]}
+        for key in ("q", "qd", "qdd", "tau"):
+            saved[key] = np.column_stack([raw[f"{key}_{j}"] for j in sol.joint_names])
+        saved["wrench"] = np.column_stack([raw[f"root_{k}"] for k in ("F_x", "F_y", "M_z")])
+        for n in names:
+            if n == "t" or n.split("_", 1)[0] in ("q", "qd", "qdd", "tau", "root"):
+                continue
+            saved[n] = raw[n]
+        sol._saved = saved
+        sol.directory = directory
+        return sol
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj

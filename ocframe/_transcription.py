@@ -1,0 +1,150 @@
+"""From a problem to one Pyomo model: the parameterization's time points, then every plugin's rows.
+
+A parameterization plugin returns a :class:`Transcription`: a ``pyomo.environ.ConcreteModel``
+holding, at each of its P time points p, variables ``q[p, j]``, ``qd[p, j]``, ``qdd[p, j]`` and
+``tau[p, j]`` (linked to its own parameters by linear constraints it adds: the spline's coefficient
+map, or the collocation equations), plus named sets of points where things are imposed. This module
+then adds, in this order and always under the same component names:
+
+* ``dynamics[i, j]`` -- inverse-dynamics residuals M q'' + C + G - tau = 0 at the "dynamics" points;
+* one ``Block`` per constraint plugin, ``c_<k>_<plugin>``, holding its families (and auxiliaries);
+* one ``Block`` ``cost`` holding one ``Expression`` per cost term and the auxiliaries of the cost;
+* the ``Objective`` ``objective`` = sum of coefficient * term.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pyomo.environ as pyo
+import sympy as sp
+
+from ._errors import OcframeError
+from ._pointwise import add_constraint_family, add_integral_family
+from .protocols import AT, Contribution, Context
+
+
+@dataclass
+class Transcription:
+    """What a parameterization builds. ``sets`` maps each name of ``protocols.AT`` (and
+    "dynamics") to point indices; ``weights`` are the quadrature weights (zero off quadrature)."""
+
+    model: pyo.ConcreteModel
+    times: np.ndarray
+    sets: dict
+    weights: np.ndarray
+    # sample(t) -> dict(q=, qd=, qdd=, tau=) arrays (len(t), n) from the current variable values
+    sample: Callable
+    knots: np.ndarray
+    info: dict = field(default_factory=dict)
+    aux: dict = field(default_factory=dict)  # point -> {symbol: VarData}
+
+    def point_vars(self, ctx: Context, p: int) -> dict:
+        m, n = self.model, len(ctx.q)
+        out = {}
+        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.tau)):
+            for j in range(n):
+                out[syms[j]] = var[p, j]
+        out.update(self.aux.get(p, {}))
+        return out
+
+
+def add_pointwise_variables(m, n_points, n_dof, guess=None):
+    """q, qd, qdd, tau [p, j], the variables every parameterization exposes at its points."""
+    P, J = range(n_points), range(n_dof)
+    for name in ("q", "qd", "qdd", "tau"):
+        m.add_component(name, pyo.Var(P, J, initialize=0.0))
+
+
+def _points(tr: Transcription, at: str, who: str):
+    if at not in tr.sets:
+        raise OcframeError(f"{who}: 'at' must be one of {', '.join(AT)}, given {at!r}")
+    return np.asarray(tr.sets[at], int)
+
+
+def _params(tr, pts):
+    return tr.times[pts][:, None]
+
+
+def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str, expressions=True):
+    symbols = _all_symbols(ctx, tr)
+    for aux in contrib.auxiliaries:
+        pts = _points(tr, aux.at, who)
+        var = pyo.Var(range(len(pts)), range(len(aux.symbols)), bounds=(aux.lower, aux.upper))
+        block.add_component(f"aux_{aux.name}", var)
+        init = aux.init
+        if isinstance(init, sp.Basic):
+            f = sp.lambdify(symbols, init, "numpy")
+            for i, p in enumerate(pts):
+                pv = tr.point_vars(ctx, p)
+                vals = [pyo.value(pv[s]) if s in pv else 0.0 for s in symbols]
+                for k in range(len(aux.symbols)):
+                    var[i, k].set_value(float(f(*vals)[k] if np.ndim(f(*vals)) else f(*vals)))
+        else:
+            for idx in var:
+                var[idx].set_value(float(init))
+        for i, p in enumerate(pts):
+            tr.aux.setdefault(int(p), {}).update({s: var[i, k] for k, s in enumerate(aux.symbols)})
+        ctx_syms = tuple(aux.symbols)
+        symbols = symbols + ctx_syms
+    fams = []
+    for c in contrib.constraints:
+        pts = _points(tr, c.at, f"{who}, constraint {c.name!r}")
+        _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
+        fams.append(add_constraint_family(
+            block, c.name, c.exprs, symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
+            _params(tr, pts), c.lower, c.upper, pts, labels=c.labels, expressions=expressions))
+    terms = []
+    for term in contrib.terms:
+        pts = _points(tr, "quadrature", who)
+        _check_symbols([term.integrand], symbols, tr, ctx, pts, f"{who}, term {term.name!r}")
+        add_integral_family(block, term.name, term.integrand, symbols, lambda p: tr.point_vars(ctx, p),
+                            (ctx.t,), _params(tr, pts), tr.weights[pts], pts, expressions=expressions)
+        terms.append((term.coefficient, block.component(term.name)))
+    return fams, terms
+
+
+def _all_symbols(ctx, tr):
+    return ctx.q + ctx.qd + ctx.qdd + ctx.tau
+
+
+def _check_symbols(exprs, symbols, tr, ctx, pts, who):
+    rows = list(exprs) if isinstance(exprs, (list, tuple, sp.MatrixBase)) else [exprs]
+    free = set()
+    for e in rows:
+        free |= sp.sympify(e).free_symbols
+    free.discard(ctx.t)
+    unknown = free - set(symbols)
+    if unknown:
+        raise OcframeError(f"{who}: uses symbols {sorted(map(str, unknown))} that are not pointwise "
+                           "variables of the problem (q, qd, qdd, tau, t, or declared auxiliaries)")
+    for p in pts:
+        pv = tr.point_vars(ctx, int(p))
+        missing = [s for s in free if s not in pv]
+        if missing:
+            raise OcframeError(f"{who}: auxiliaries {sorted(map(str, missing))} are not defined at the "
+                               f"point t = {tr.times[p]:g}; declare them 'at' the same points")
+
+
+def add_dynamics(ctx: Context, tr: Transcription, expressions=True):
+    residual = ctx.model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
+    pts = np.asarray(tr.sets["dynamics"], int)
+    return add_constraint_family(
+        tr.model, "dynamics", residual, _all_symbols(ctx, tr), lambda p: tr.point_vars(ctx, p),
+        (ctx.t,), _params(tr, pts), 0.0, 0.0, pts, labels=ctx.joint_names, expressions=expressions)
+
+
+def add_contribution(ctx, tr, name, contrib: Contribution, who, expressions=True):
+    block = pyo.Block()
+    tr.model.add_component(name, block)
+    return _place(block, ctx, tr, contrib, who, expressions)
+
+
+def set_objective(tr: Transcription, terms):
+    """objective = sum coefficient * term; the record lets the fast NLP skip Pyomo's expression."""
+    m = tr.model
+    expr = sum(float(c) * comp for c, comp in terms) if terms else 0.0
+    m.objective = pyo.Objective(expr=expr, sense=pyo.minimize)
+    m.objective._ocframe_terms = list(terms)
+    m.objective._ocframe_expr = m.objective.expr

@@ -1,0 +1,1 @@
+"""ocframe's standard plugins, registered through entry points exactly like a third party's."""

@@ -1,0 +1,76 @@
+"""Energetic cost, the paper's (9): J_e = integral of sum_i xi_i |q_i' tau_i| dt, in joules.
+
+``method = "split"`` (default) is exact: at each quadrature point and joint, slacks p+, p- >= 0 with
+p+ - p- = q' tau and integrand p+ + p- (at an optimum one of the two is zero). ``"smooth"`` uses
+sqrt((q' tau)^2 + epsilon^2). Either way the reported ``J_e`` is the exact integral of |q' tau|
+recomputed on the solution's dense grid after the solve; ``J_e_quadrature`` is the optimized term.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from ocframe.protocols import Auxiliary, Contribution, Integral, Option, Plugin, PointwiseConstraint
+
+
+def xi(ctx, opts):
+    v = opts["xi"]
+    n = len(ctx.tau)
+    if isinstance(v, float):
+        return [v] * n
+    if len(v) != n:
+        raise ctx.error("xi", f"expected a number or {n} numbers (one per joint), given {len(v)}")
+    return v
+
+
+def dense_work(sol, traj, weights):
+    """Exact integral of sum xi |q' tau| on the trajectory's grid (trapezoid, with the kinks of |.|
+    resolved by the grid of 50 points per subinterval)."""
+    power = np.abs(np.asarray(traj["qd"]) * np.asarray(traj["tau"])) @ np.asarray(weights)
+    return float(np.trapezoid(power, traj["t"]))
+
+
+def contribution(ctx, opts, coefficient=1.0):
+    w = xi(ctx, opts)
+    powers = [a * b for a, b in zip(ctx.qd, ctx.tau)]
+
+    def report(sol, traj):
+        out = {"J_e": dense_work(sol, traj, w)}
+        if "J_e" in sol.costs:
+            out["J_e_quadrature"] = sol.costs["J_e"]
+        return out
+
+    if coefficient == 0.0:  # nothing to optimize: report only
+        return Contribution(report=report)
+    if opts["method"] == "smooth":
+        eps = opts["epsilon"]
+        integrand = sum(wi * sp.sqrt(p**2 + eps**2) for wi, p in zip(w, powers))
+        return Contribution(terms=[Integral("J_e", integrand, coefficient)], report=report)
+    n = len(ctx.tau)
+    plus, minus = ctx.symbols("p_plus", n), ctx.symbols("p_minus", n)
+    aux = [
+        Auxiliary("p_plus", plus, lower=0.0, init=sp.Matrix([sp.Max(p, 0) for p in powers])),
+        Auxiliary("p_minus", minus, lower=0.0, init=sp.Matrix([sp.Max(-p, 0) for p in powers])),
+    ]
+    split = PointwiseConstraint("split", [a - b - p for a, b, p in zip(plus, minus, powers)],
+                                0.0, 0.0, at="quadrature", labels=ctx.joint_names)
+    integrand = sum(wi * (a + b) for wi, a, b in zip(w, plus, minus))
+    return Contribution(terms=[Integral("J_e", integrand, coefficient)], constraints=[split],
+                        auxiliaries=aux, report=report)
+
+
+def build(ctx, opts):
+    return contribution(ctx, opts)
+
+
+plugin = Plugin(
+    name="energetic",
+    description="Actuating work: J_e = integral sum xi_i |q_i' tau_i| dt (paper eq. 9), exact split",
+    options={
+        "xi": Option(1.0, "weight xi_i per joint (number or list)", kind="floats"),
+        "method": Option("split", "'split' (exact slacks p+ - p- = q' tau) or 'smooth' (sqrt(x^2 + eps^2))",
+                         kind="str", choices=("split", "smooth")),
+        "epsilon": Option(1.0, "smoothing of |x| in 'smooth' mode", unit="W", kind="float"),
+    },
+    build=build,
+)

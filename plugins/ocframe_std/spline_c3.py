@@ -1,0 +1,108 @@
+"""The paper's parameterization (section 4): a C3 spline of quartics per joint, tau by inverse dynamics.
+
+Per joint the free parameters are X = (q'(0), q(0), q(t_2), ..., q(t_N), q(T), q'(T)), 9 (N + 3) of
+them for the handstand. Pyomo holds X as ``X[j, k]`` and, at each time point p, q, q', q'' as
+variables pinned to X by the linear spline map (``spline_q``, ``spline_qd``, ``spline_qdd``) and
+tau pinned by the inverse-dynamics equality ``dynamics``. Eliminating those equalities gives back the
+paper's reduced problem in X alone -- the optimum is the same; holding them keeps every nonlinear row
+a function of one time point, so the Hessian stays exact, sparse and cheap.
+
+Time points: the N + 1 knots and ``quadrature`` Gauss-Legendre points per subinterval (the cost
+integrals). Path constraints go at the knots (``mode = "knots"``, the paper) or at every point
+(``mode = "dense"``: knots, quadrature points, and ``dense_points`` more per subinterval).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyomo.environ as pyo
+
+from ocframe import _spline
+from ocframe._guess import guess_trajectory
+from ocframe._transcription import Transcription, add_pointwise_variables
+from ocframe.protocols import Option, Plugin
+
+
+def build(ctx, opts):
+    N, T, n = opts["N"], ctx.duration, len(ctx.q)
+    if N < 1:
+        raise ctx.error("N", f"expected a number of subintervals >= 1, given {N}")
+    knots = _spline.knots(N, T)
+    tq, wq = _spline.gauss_legendre(N, T, opts["quadrature"])
+    extra = np.zeros(0)
+    if opts["mode"] == "dense" and opts["dense_points"] > 0:
+        k = opts["dense_points"]
+        s = np.arange(1, k + 1) / (k + 1)
+        extra = (knots[:-1, None] + s[None, :] * (T / N)).ravel()
+    times = np.concatenate([knots, tq, extra])
+    kind = np.concatenate([np.zeros(len(knots), int), np.ones(len(tq), int), np.full(len(extra), 2)])
+    order = np.argsort(times, kind="stable")
+    times, kind = times[order], kind[order]
+    weights = np.zeros(len(times))
+    weights[kind == 1] = wq[np.argsort(tq, kind="stable")]
+    P = len(times)
+    all_pts = np.arange(P)
+    sets = {
+        "knots": all_pts[kind == 0],
+        "quadrature": all_pts[kind == 1],
+        "path": all_pts[kind == 0] if opts["mode"] == "knots" else all_pts,
+        "initial": np.array([0]),
+        "final": np.array([P - 1]),
+        "all": all_pts,
+        "dynamics": all_pts,
+    }
+
+    m = pyo.ConcreteModel(name="spline-c3")
+    K = N + 3
+    m.X = pyo.Var(range(n), range(K), initialize=0.0)
+    add_pointwise_variables(m, P, n)
+    B = [_spline.basis(N, T, times, d) for d in range(3)]
+    for d, (name, var) in enumerate((("spline_q", m.q), ("spline_qd", m.qd), ("spline_qdd", m.qdd))):
+        Bd = B[d]
+
+        def rule(_, p, j, Bd=Bd, var=var):
+            nz = np.nonzero(np.abs(Bd[p]) > 1e-15)[0]
+            return var[p, j] == sum(float(Bd[p, k]) * m.X[j, k] for k in nz)
+
+        m.add_component(name, pyo.Constraint(range(P), range(n), rule=rule))
+
+    # Initial guess: the spline that best fits the guessed q(t), then tau by inverse dynamics.
+    f = guess_trajectory(ctx)
+    tg = np.linspace(0.0, T, 20 * N + 1)
+    X0 = _spline.fit(N, T, tg, f(tg)[0])  # (K, n)
+    for j in range(n):
+        for k in range(K):
+            m.X[j, k].set_value(float(X0[k, j]))
+    q, qd, qdd = (Bd @ X0 for Bd in B)
+    tau = ctx.model.inverse_dynamics(q, qd, qdd)
+    for p in range(P):
+        for j in range(n):
+            m.q[p, j].set_value(float(q[p, j]))
+            m.qd[p, j].set_value(float(qd[p, j]))
+            m.qdd[p, j].set_value(float(qdd[p, j]))
+            m.tau[p, j].set_value(float(tau[p, j]))
+
+    def sample(t):
+        t = np.clip(np.asarray(t, float), 0.0, T)
+        X = np.array([[pyo.value(m.X[j, k]) for j in range(n)] for k in range(K)])
+        q, qd, qdd = (_spline.basis(N, T, t, d) @ X for d in range(3))
+        return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd)}
+
+    info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
+            "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
+            "n_parameters": n * K, "n_points": P}
+    return Transcription(m, times, sets, weights, sample, knots, info)
+
+
+plugin = Plugin(
+    name="spline-c3",
+    description="The paper's C3 quartic spline (section 4): joint parameters, tau by inverse dynamics",
+    options={
+        "N": Option(10, "number of equal subintervals", kind="int"),
+        "mode": Option("knots", "where path constraints apply: 'knots' (the paper) or 'dense'",
+                       kind="str", choices=("knots", "dense")),
+        "quadrature": Option(5, "Gauss-Legendre points per subinterval for the cost integrals", kind="int"),
+        "dense_points": Option(4, "extra equally spaced constraint points per subinterval in 'dense' mode",
+                               kind="int"),
+    },
+    build=build,
+)

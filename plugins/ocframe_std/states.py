@@ -1,0 +1,56 @@
+"""Joint states at t = 0 (``initial-state``) and t = T (``final-state``): values, velocities and
+accelerations fixed per joint, or bounded. Omitted quantities are free."""
+from __future__ import annotations
+
+import math
+
+from ocframe.protocols import Contribution, Option, Plugin, PointwiseConstraint
+
+
+def _build(at):
+    def build(ctx, opts):
+        scale = math.pi / 180 if opts["unit"] == "deg" else 1.0
+        n = len(ctx.q)
+        out = []
+        for key, syms in (("q", ctx.q), ("qd", ctx.qd), ("qdd", ctx.qdd)):
+            v = opts[key]
+            if v is None:
+                continue
+            vals = [v] * n if isinstance(v, float) else v
+            if len(vals) != n:
+                raise ctx.error(key, f"expected a number or {n} numbers (one per joint: "
+                                     f"{', '.join(ctx.joint_names)}), given {len(vals)}")
+            vals = [x * scale for x in vals]
+            out.append(PointwiseConstraint(key, list(syms), vals, vals, at=at, labels=ctx.joint_names))
+        for key, syms in (("q_range", ctx.q), ("qd_range", ctx.qd)):
+            rows, lo, hi, labels = [], [], [], []
+            for name, (a, b) in opts[key].items():
+                j = ctx.joint(name, key)
+                rows.append(syms[j])
+                lo.append(a * scale)
+                hi.append(b * scale)
+                labels.append(name)
+            if rows:
+                out.append(PointwiseConstraint(key, rows, lo, hi, at=at, labels=labels))
+        if not out:
+            raise ctx.error("q", "nothing to impose: give q, qd, qdd, q_range or qd_range")
+        return Contribution(constraints=out)
+
+    return build
+
+
+def _options(when):
+    return {
+        "q": Option(None, f"joint values at {when} (number or one per joint)", unit="unit", kind="floats"),
+        "qd": Option(None, f"joint velocities at {when}", unit="unit/s", kind="floats"),
+        "qdd": Option(None, f"joint accelerations at {when}", unit="unit/s^2", kind="floats"),
+        "q_range": Option({}, f"table joint = [lower, upper] at {when}", kind="pairs"),
+        "qd_range": Option({}, f"table joint = [lower, upper] of velocities at {when}", kind="pairs"),
+        "unit": Option("rad", "angle unit of all values: 'rad' or 'deg'", kind="str", choices=("rad", "deg")),
+    }
+
+
+initial_state = Plugin("initial-state", "Joint values, velocities, accelerations fixed or bounded at t = 0",
+                       _options("t = 0"), build=_build("initial"))
+final_state = Plugin("final-state", "Joint values, velocities, accelerations fixed or bounded at t = T "
+                     "(the handstand: q(T) = q_T, q'(T) = 0, q''(T) = 0)", _options("t = T"), build=_build("final"))

@@ -1,0 +1,41 @@
+"""Sthenic (effort) cost, the paper's (8): J_s = 1/2 integral of sum_i zeta_i tau_i^2 dt."""
+from __future__ import annotations
+
+from ocframe.protocols import Contribution, Integral, Option, Plugin
+
+
+def weights(ctx, opts):
+    """zeta_i: given per joint, or normalized, zeta_i = S / taubar_i^2, taubar_i = max(|tau_min|, tau_max)."""
+    n = len(ctx.tau)
+    w = opts["weights"]
+    if w == "normalized":
+        if not ctx.torque_limits:
+            raise ctx.error("weights", "'normalized' needs torque limits: add a torque-bounds constraint "
+                                       "with lower and upper per joint, or give the weights as numbers")
+        return [opts["S"] / max(abs(ctx.torque_limits[j][0]), abs(ctx.torque_limits[j][1])) ** 2
+                for j in ctx.joint_names]
+    if isinstance(w, (int, float)) and not isinstance(w, bool):
+        return [float(w)] * n
+    if isinstance(w, list) and len(w) == n and all(isinstance(v, (int, float)) for v in w):
+        return [float(v) for v in w]
+    raise ctx.error("weights", f"expected \"normalized\", a number, or {n} numbers (one per joint), given {w!r}")
+
+
+def integrand(ctx, opts):
+    return sum(z * tau**2 for z, tau in zip(weights(ctx, opts), ctx.tau)) / 2
+
+
+def build(ctx, opts):
+    return Contribution(terms=[Integral("J_s", integrand(ctx, opts))])
+
+
+plugin = Plugin(
+    name="sthenic",
+    description="Effort: J_s = 1/2 integral sum zeta_i tau_i^2 dt (paper eq. 8)",
+    options={
+        "weights": Option("normalized", "zeta_i per joint (list or number), or \"normalized\": "
+                          "zeta_i = S / max(|tau_min|, tau_max)^2 from the torque-bounds constraint"),
+        "S": Option(20.0, "scale of the normalized weights", unit="1/s", kind="float"),
+    },
+    build=build,
+)

@@ -95,6 +95,9 @@ def _resolve(value, params, where):
 def _spec(table, where, params) -> PluginSpec:
     if not isinstance(table, dict):
         raise OcframeError(f"{where}: expected a table with a 'plugin' key")
+    table = dict(table)
+    if "plugin" in table:
+        table["plugin"] = _resolve(table["plugin"], params, f"{where}.plugin")
     if "plugin" not in table or not isinstance(table["plugin"], str):
         raise OcframeError(f"{where}: missing 'plugin' (the name of the plugin to use; "
                            "`ocframe plugins` lists them)")

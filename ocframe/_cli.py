@@ -1,0 +1,148 @@
+"""The ``ocframe`` command line: plugins, model, solve, sweep, plot, check."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ._errors import OcframeError
+
+DEFAULT_PROBLEM = Path(__file__).resolve().parent / "data" / "handstand-constrained.toml"
+
+
+def _progress(stream=sys.stderr):
+    """Ipopt's progress in one line, rewritten in place on a terminal."""
+    tty = stream.isatty()
+    start = time.perf_counter()
+
+    def show(it, obj, inf_pr, inf_du):
+        line = (f"  iter {it:4d}  objective {obj: .6e}  inf_pr {inf_pr:8.2e}  inf_du {inf_du:8.2e}"
+                f"  {time.perf_counter() - start:6.1f} s")
+        if tty:
+            stream.write("\r" + line)
+            stream.flush()
+        elif it % 25 == 0:
+            stream.write(line + "\n")
+
+    def done():
+        if tty:
+            stream.write("\n")
+
+    show.done = done
+    return show
+
+
+def cmd_plugins(args):
+    from ._registry import describe
+
+    rows = describe()
+    width = max(len(r[1]) for r in rows) if rows else 10
+    group = None
+    for g, name, provider, desc in rows:
+        if g != group:
+            print(f"{g}:")
+            group = g
+        print(f"  {name:<{width}}  {desc}\n  {'':<{width}}  ({provider})")
+
+
+def cmd_model(args):
+    from ._model import load_model
+
+    print(load_model(args.file).summary())
+
+
+def _print_solution(sol, out):
+    print(f"status: {sol.status_msg} (Ipopt code {sol.status}); success: {sol.success}")
+    print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
+          f"build {sol.build_time_s:.2f} s)")
+    for k, v in sol.costs.items():
+        print(f"  {k:<16} {v:.6g}")
+    print(f"  {'initial KE':<16} {sol.initial_kinetic_energy:.6g} J")
+    for k, v in sol.extra.items():
+        if isinstance(v, (int, float)):
+            print(f"  {k:<16} {v:.6g}")
+    if sol.violations:
+        worst = max(sol.violations.items(), key=lambda kv: kv[1]["relative"])
+        print(f"  largest dense-grid violation: {worst[0]} {worst[1]['relative']:.2e} (relative)")
+    print(f"written to {out}/")
+
+
+def cmd_solve(args):
+    from ._problem import load_problem, parse_overrides
+    from ._solve import solve
+
+    path = Path(args.problem) if args.problem else DEFAULT_PROBLEM
+    problem = load_problem(path, parse_overrides(args.set))
+    out = Path(args.out or Path("results") / problem.name)
+    print(f"solving {path} -> {out}/", file=sys.stderr)
+    progress = _progress()
+    sol = solve(problem, progress=progress)
+    progress.done()
+    sol.save(out)
+    if not args.no_plots:
+        from ._plots import plot_solution
+
+        plot_solution(out)
+    _print_solution(sol, out)
+    return 0 if sol.success else 1
+
+
+def cmd_check(args):
+    from ._checks import run_checks
+
+    return run_checks(Path(args.dir))
+
+
+def cmd_plot(args):
+    from ._plots import plot_solution
+
+    for f in plot_solution(Path(args.dir), gif=not args.no_gif):
+        print(f)
+
+
+def cmd_sweep(args):
+    from ._sweep import run_sweep
+
+    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="ocframe", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("plugins", help="list every installed plugin")
+    s.set_defaults(fn=cmd_plugins)
+    s = sub.add_parser("model", help="print a model's tree, masses and equation sizes")
+    s.add_argument("file")
+    s.set_defaults(fn=cmd_model)
+    s = sub.add_parser("solve", help="solve a problem file (default: the constrained handstand)")
+    s.add_argument("problem", nargs="?")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a [parameters] value")
+    s.add_argument("--out", help="output directory (default results/<problem name>)")
+    s.add_argument("--no-plots", action="store_true")
+    s.set_defaults(fn=cmd_solve)
+    s = sub.add_parser("sweep", help="solve a grid of parameter values")
+    s.add_argument("sweep")
+    s.add_argument("--out")
+    s.add_argument("--workers", type=int, default=None)
+    s.set_defaults(fn=cmd_sweep)
+    s = sub.add_parser("plot", help="figures of a saved solution")
+    s.add_argument("dir")
+    s.add_argument("--no-gif", action="store_true")
+    s.set_defaults(fn=cmd_plot)
+    s = sub.add_parser("check", help="run every checker on a saved solution")
+    s.add_argument("dir")
+    s.set_defaults(fn=cmd_check)
+    args = p.parse_args(argv)
+    try:
+        return args.fn(args) or 0
+    except OcframeError as exc:
+        print(f"ocframe: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ocframe: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

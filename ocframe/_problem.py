@@ -23,6 +23,11 @@
     ...
 
     [guess]                         # initial guess (see ocframe._guess)
+    [report]                        # extra numbers for solution.json, e.g.
+    foot_hand_distance = { point = "A6", coordinate = "x", at = "initial", absolute = true }
+
+    extends = "base.toml"           # start from another problem file: its [parameters] are updated,
+                                    # its [[constraints]] kept and these appended, other tables replaced
     [solver]                        # hessian = "exact" | "limited-memory"; [solver.ipopt] options
 
 Every error names the file, the key and the fix.
@@ -36,7 +41,7 @@ from pathlib import Path
 from ._errors import OcframeError
 
 _TOP = {"model", "duration", "parameters", "parameterization", "cost", "constraints", "guess",
-        "solver", "name", "description"}
+        "solver", "name", "description", "extends", "report"}
 
 
 @dataclass
@@ -58,6 +63,7 @@ class Problem:
     constraints: list[PluginSpec] = field(default_factory=list)
     guess: dict = field(default_factory=dict)
     solver: dict = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
 
 
 def parse_value(text: str):
@@ -105,14 +111,33 @@ def _spec(table, where, params) -> PluginSpec:
     return PluginSpec(table["plugin"], _resolve(opts, params, where), f"{where} ({table['plugin']})")
 
 
-def load_problem(path, overrides: dict | None = None) -> Problem:
-    path = Path(path)
+def _read(path: Path, chain=()) -> dict:
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise OcframeError(f"problem file {path} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise OcframeError(f"{path}: not valid TOML: {exc}") from None
+    if "extends" not in data:
+        return data
+    base_path = (path.parent / data.pop("extends")).resolve()
+    if base_path in chain:
+        raise OcframeError(f"{path.name}: extends: {base_path.name} extends itself (a cycle)")
+    base = _read(base_path, chain + (base_path,))
+    merged = dict(base)
+    for key, value in data.items():
+        if key == "parameters":
+            merged[key] = {**base.get(key, {}), **value}
+        elif key == "constraints":
+            merged[key] = list(base.get(key, [])) + list(value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_problem(path, overrides: dict | None = None) -> Problem:
+    path = Path(path)
+    data = _read(path.resolve(), (path.resolve(),))
     name = path.name
     unknown = sorted(set(data) - _TOP)
     if unknown:
@@ -156,4 +181,5 @@ def load_problem(path, overrides: dict | None = None) -> Problem:
         constraints=constraints,
         guess=_resolve(data.get("guess", {}), params, f"{name}: [guess]"),
         solver=_resolve(data.get("solver", {}), params, f"{name}: [solver]"),
+        report=_resolve(data.get("report", {}), params, f"{name}: [report]"),
     )

@@ -213,7 +213,54 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
                 else:
                     sol.costs[k] = v
     sol.violations = violations
+    sol.violations.update(path_violations(built, traj))
+    for key, spec in built.problem.report.items():
+        sol.extra[key] = _reported(built, traj, key, spec)
     return sol
+
+
+def _reported(built, traj, key, spec):
+    """A [report] entry: a coordinate of a point's position or velocity at t = 0 or t = T."""
+    where = f"{built.problem.path.name}: [report] {key}"
+    if not isinstance(spec, dict) or "point" not in spec:
+        raise OcframeError(f"{where}: expected {{ point = ..., coordinate = 'x'|'y', at = 'initial'|'final' }}")
+    k = {"initial": 0, "final": -1}.get(spec.get("at", "initial"))
+    axis = {"x": 0, "y": 1}.get(spec.get("coordinate", "x"))
+    if k is None or axis is None:
+        raise OcframeError(f"{where}: at must be 'initial' or 'final', coordinate 'x' or 'y'")
+    model = built.ctx.model
+    pos, vel = model.point(spec["point"], traj["q"][k], traj["qd"][k])
+    value = float((vel if spec.get("quantity") == "velocity" else pos)[axis])
+    return abs(value) if spec.get("absolute") else value
+
+
+def path_violations(built, traj) -> dict:
+    """Largest violation of every path-constraint family on the trajectory's grid (50 points per
+    subinterval), absolute and relative to max(1, |bound|)."""
+    from ._codegen import compile_family
+
+    ctx = built.ctx
+    z = np.concatenate([traj["q"], traj["qd"], traj["qdd"], traj["tau"]], axis=1)
+    syms = ctx.q + ctx.qd + ctx.qdd + ctx.tau
+    out = {}
+    for name, (spec, contrib, fams) in built.contributions.items():
+        for c in contrib.constraints:
+            if c.at != "path":
+                continue
+            rows = list(c.exprs)
+            fam = compile_family(f"check_{name}_{c.name}", rows, syms, (ctx.t,), hessian=False)
+            vals = fam.value(z, np.asarray(traj["t"])[:, None])
+            lo = np.broadcast_to(np.asarray(-np.inf if c.lower is None else c.lower, float), (len(rows),))
+            hi = np.broadcast_to(np.asarray(np.inf if c.upper is None else c.upper, float), (len(rows),))
+            viol = np.maximum(np.maximum(lo - vals, vals - hi), 0.0)
+            scale = np.maximum(1.0, np.where(viol == np.maximum(lo - vals, 0), np.abs(np.nan_to_num(lo, posinf=0, neginf=0)),
+                                             np.abs(np.nan_to_num(hi, posinf=0, neginf=0))))
+            rel = viol / scale
+            i = np.unravel_index(np.argmax(rel), rel.shape)
+            label = c.labels[i[1]] if c.labels else str(i[1])
+            out[f"{name}.{c.name}"] = {"absolute": float(viol.max()), "relative": float(rel.max()),
+                                       "worst": label, "t": float(traj["t"][i[0]])}
+    return out
 
 
 def _sample(built, t):

@@ -30,7 +30,7 @@ def dense_work(sol, traj, weights):
     return float(np.trapezoid(power, traj["t"]))
 
 
-def contribution(ctx, opts, coefficient=1.0):
+def build(ctx, opts):
     w = xi(ctx, opts)
     powers = [a * b for a, b in zip(ctx.qd, ctx.tau)]
 
@@ -40,12 +40,10 @@ def contribution(ctx, opts, coefficient=1.0):
             out["J_e_quadrature"] = sol.costs["J_e"]
         return out
 
-    if coefficient == 0.0:  # nothing to optimize: report only
-        return Contribution(report=report)
     if opts["method"] == "smooth":
         eps = opts["epsilon"]
         integrand = sum(wi * sp.sqrt(p**2 + eps**2) for wi, p in zip(w, powers))
-        return Contribution(terms=[Integral("J_e", integrand, coefficient)], report=report)
+        return Contribution(terms=[Integral("J_e", integrand)], report=report)
     n = len(ctx.tau)
     plus, minus = ctx.symbols("p_plus", n), ctx.symbols("p_minus", n)
     aux = [
@@ -55,12 +53,8 @@ def contribution(ctx, opts, coefficient=1.0):
     split = PointwiseConstraint("split", [a - b - p for a, b, p in zip(plus, minus, powers)],
                                 0.0, 0.0, at="quadrature", labels=ctx.joint_names)
     integrand = sum(wi * (a + b) for wi, a, b in zip(w, plus, minus))
-    return Contribution(terms=[Integral("J_e", integrand, coefficient)], constraints=[split],
+    return Contribution(terms=[Integral("J_e", integrand)], constraints=[split],
                         auxiliaries=aux, report=report)
-
-
-def build(ctx, opts):
-    return contribution(ctx, opts)
 
 
 plugin = Plugin(

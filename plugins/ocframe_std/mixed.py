@@ -20,10 +20,12 @@ def build(ctx, opts):
     s = sthenic.build(ctx, {"weights": opts["weights"], "S": opts["S"]})
     for term in s.terms:
         term.coefficient *= alpha
-    e = energetic.contribution(ctx, {"xi": opts["xi"], "method": opts["method"], "epsilon": opts["epsilon"]},
-                               coefficient=(1.0 - alpha) / opts["E_ref"])
-    if alpha == 0.0:  # J_s is still reported, at no cost to the optimizer
-        s.terms[0].coefficient = 0.0
+    e = energetic.build(ctx, {"xi": opts["xi"], "method": opts["method"], "epsilon": opts["epsilon"]})
+    for term in e.terms:
+        term.coefficient *= (1.0 - alpha) / opts["E_ref"]
+    if alpha == 1.0:
+        # Unweighted slacks would float free (p+ + p- > |q' tau|); J_e is still reported exactly.
+        e.terms, e.constraints, e.auxiliaries = [], [], []
     return Contribution(terms=s.terms + e.terms, constraints=s.constraints + e.constraints,
                         auxiliaries=s.auxiliaries + e.auxiliaries, report=e.report)
 

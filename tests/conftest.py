@@ -1,0 +1,27 @@
+"""Shared fixtures. Keep small: one concern per fixture."""
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HANDSTAND_MODEL = ROOT / "examples" / "handstand" / "gymnast.toml"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _ocframe_cache_dir(tmp_path_factory):
+    """Compiled families go to a per-session cache, never the user's ~/.cache/ocframe."""
+    old = os.environ.get("OCFRAME_CACHE_DIR")
+    os.environ["OCFRAME_CACHE_DIR"] = str(tmp_path_factory.mktemp("ocframe-cache"))
+    yield
+    if old is None:
+        os.environ.pop("OCFRAME_CACHE_DIR", None)
+    else:
+        os.environ["OCFRAME_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="session")
+def handstand_model():
+    from ocframe._model import load_model
+
+    return load_model(HANDSTAND_MODEL)

@@ -1,0 +1,171 @@
+"""ocframe._codegen: values, exact derivatives against finite differences, broadcasting, cache."""
+import numpy as np
+import pytest
+import sympy as sp
+
+from ocframe import _codegen
+from ocframe._codegen import compile_family, family_key
+from ocframe._errors import OcframeError
+
+x, y, w = sp.symbols("x y w")
+a = sp.Symbol("a")
+
+
+def fd_jacobian(fam, z, p=None, h=1e-6):
+    cols = []
+    for k in range(fam.n_in):
+        e = np.zeros(fam.n_in)
+        e[k] = h
+        cols.append((fam.value(z + e, p) - fam.value(z - e, p)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def fd_hessian(fam, z, lam, p=None, h=1e-5):
+    def grad(zz):
+        return lam @ fam.jacobian_dense(zz, p)
+
+    cols = []
+    for k in range(fam.n_in):
+        e = np.zeros(fam.n_in)
+        e[k] = h
+        cols.append((grad(z + e) - grad(z - e)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def assert_derivatives(fam, z, p=None, rtol=1e-6, seed=0):
+    rng = np.random.default_rng(seed)
+    J = fam.jacobian_dense(z, p)
+    Jfd = fd_jacobian(fam, z, p)
+    assert np.abs(J - Jfd).max() <= rtol * (1 + np.abs(Jfd).max())
+    # Structural zeros really are zeros.
+    mask = np.ones_like(J, bool)
+    mask[fam.jac_rows, fam.jac_cols] = False
+    assert np.all(Jfd[mask] == pytest.approx(0, abs=1e-7))
+    if fam.has_hessian:
+        lam = rng.normal(size=fam.n_out)
+        H = fam.hessian_dense(z, lam, p)
+        Hfd = fd_hessian(fam, z, lam, p)
+        assert np.allclose(H, H.T)
+        assert np.abs(H - Hfd).max() <= rtol * (1 + np.abs(Hfd).max())
+
+
+EXPRS = {
+    "constants": ([sp.Integer(2), sp.Float(3.5), 2 * x], [x, y]),
+    "products": ([x * y, x**2 * y**3, x * y * w], [x, y, w]),
+    "functions": ([sp.sin(x) * sp.cos(y), sp.exp(x * y), sp.log(1 + x**2), sp.sqrt(2 + y), sp.tan(x / 3)], [x, y]),
+    "more": ([sp.atan(x) + sp.asin(y / 3) - sp.acos(x / 4), sp.tanh(x * y) + sp.cosh(x) * sp.sinh(y),
+              1 / (1 + x**2 + y**2), x**y], [x, y]),
+    "linear": ([x + 2 * y - 1, 3 * x], [x, y]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EXPRS))
+def test_hand_written_values_and_derivatives(case):
+    exprs, ins = EXPRS[case]
+    fam = compile_family(f"test-{case}", exprs, ins)
+    rng = np.random.default_rng(1)
+    z = rng.uniform(0.3, 1.2, size=len(ins))
+    f = sp.lambdify(ins, exprs, "numpy")
+    assert fam.value(z) == pytest.approx(np.array(f(*z), float), rel=1e-13)
+    assert_derivatives(fam, z)
+
+
+def test_parameters_and_exact_sparsity():
+    fam = compile_family("test-params", [a * x**2, y, sp.Integer(7)], [x, y], [a])
+    assert (fam.n_in, fam.n_out, fam.n_par) == (2, 3, 1)
+    assert list(zip(fam.jac_rows, fam.jac_cols)) == [(0, 0), (1, 1)]
+    assert list(zip(fam.hess_rows, fam.hess_cols)) == [(0, 0)]
+    assert fam.value([2.0, 5.0], [3.0]) == pytest.approx([12.0, 5.0, 7.0])
+    assert fam.jacobian([2.0, 5.0], [3.0]) == pytest.approx([12.0, 1.0])
+    assert fam.hessian([2.0, 5.0], [0.5, 1.0, 1.0], [3.0]) == pytest.approx([3.0])
+    assert_derivatives(fam, np.array([0.7, -0.2]), np.array([1.3]))
+
+
+def test_row_major_sorted_and_lower_triangle():
+    exprs = [x * y * w, sp.sin(w) * x, y**3]
+    fam = compile_family("test-order", exprs, [x, y, w])
+    jac = list(zip(fam.jac_rows, fam.jac_cols))
+    assert jac == sorted(jac)
+    hess = list(zip(fam.hess_rows, fam.hess_cols))
+    assert hess == sorted(hess) and all(r >= c for r, c in hess)
+    assert set(hess) == {(1, 0), (2, 0), (2, 1), (1, 1), (2, 2)}
+
+
+def test_broadcasting_over_leading_shapes():
+    fam = compile_family("test-bcast", [a * x * y, sp.Float(2.0), 3 * y], [x, y], [a])
+    z = np.random.default_rng(2).normal(size=(3, 4, 2))
+    p = np.array([1.5])
+    v = fam.value(z, p)
+    assert v.shape == (3, 4, 3)
+    assert np.all(v[..., 1] == 2.0)
+    assert fam.jacobian(z, p).shape == (3, 4, len(fam.jac_rows))
+    assert fam.hessian(z, np.ones(3), p).shape == (3, 4, len(fam.hess_rows))
+    assert fam.hessian_dense(z, np.ones((4, 3)), p).shape == (3, 4, 2, 2)
+    # p with its own leading shape broadcasts against z
+    pv = np.array([[1.0], [2.0], [3.0]])[:, None, :]
+    assert fam.value(z, pv)[..., 0] == pytest.approx(pv[..., 0] * z[..., 0] * z[..., 1])
+    # no leading shape at all
+    assert fam.value(z[0, 0], p).shape == (3,)
+    assert fam.jacobian_dense(z[0, 0], p).shape == (3, 2)
+
+
+def test_hessian_false():
+    fam = compile_family("test-nohess", [x * y], [x, y], hessian=False)
+    assert len(fam.hess_rows) == 0
+    with pytest.raises(OcframeError, match="hessian=False"):
+        fam.hessian([1.0, 2.0], [1.0])
+
+
+def test_bad_arguments_are_clear():
+    fam = compile_family("test-args", [x * y], [x, y])
+    with pytest.raises(OcframeError, match="n_in=2"):
+        fam.value([1.0, 2.0, 3.0])
+    with pytest.raises(OcframeError, match=r"symbols \['y'\] that are neither inputs nor parameters"):
+        compile_family("test-stray", [x * y], [x])
+    with pytest.raises(OcframeError, match="cannot compile Max"):
+        compile_family("test-max", [sp.Max(x, y)], [x, y])
+
+
+def test_key_changes_with_expression_and_flags():
+    k = family_key([x * y], [x, y])
+    assert k == family_key([x * y], [x, y])
+    assert k != family_key([x * y + 1], [x, y])
+    assert k != family_key([x * y], [y, x])
+    assert k != family_key([x * y], [x, y], hessian=False)
+    assert k != family_key([x * y], [x], [y])
+
+
+def test_memo_disk_cache_and_corrupt_file_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
+    exprs = [sp.sin(x) * y**2]
+    fam = compile_family("test-cache", exprs, [x, y])
+    assert compile_family("test-cache", exprs, [x, y]) is fam  # in-process memo
+    path = tmp_path / f"{fam.key}.py"
+    assert path.is_file()
+    _codegen._MEMO.clear()
+    warm = compile_family("test-cache", exprs, [x, y])
+    assert warm is not fam and warm.source == ""  # loaded from disk, not regenerated
+    _codegen._MEMO.clear()
+    path.write_text("this is )( not python\n")
+    rebuilt = compile_family("test-cache", exprs, [x, y])
+    assert rebuilt.value([0.5, 2.0]) == pytest.approx([4 * np.sin(0.5)])
+    assert "def jacobian" in path.read_text()
+    _codegen._MEMO.clear()
+    path.write_text("CODE_VERSION = 'stale'\n")  # loads, but from another version: rebuilt too
+    assert compile_family("test-cache", exprs, [x, y]).jacobian([0.5, 2.0]) == pytest.approx(
+        [4 * np.cos(0.5), 4 * np.sin(0.5)])
+
+
+def test_cached_family_alias_skips_build(tmp_path, monkeypatch):
+    monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
+    calls = []
+
+    def build():
+        calls.append(1)
+        return [x * x], [x], (), True
+
+    f1 = _codegen.cached_family("alias", "some-alias", build)
+    _codegen._MEMO.clear()
+    f2 = _codegen.cached_family("alias", "some-alias", build)
+    assert len(calls) == 1 and f2.value([3.0]) == pytest.approx([9.0])
+    assert f1.key == f2.key != _codegen.cached_family("alias", "other-alias", build).key

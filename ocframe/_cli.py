@@ -8,7 +8,8 @@ from pathlib import Path
 
 from ._errors import OcframeError
 
-DEFAULT_PROBLEM = Path(__file__).resolve().parent / "data" / "handstand-constrained.toml"
+# The main job: the constrained handstand at alpha = 0.01, N = 20 (its file's defaults).
+DEFAULT_PROBLEM = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "constrained.toml"
 
 
 def _progress(stream=sys.stderr):
@@ -73,6 +74,9 @@ def cmd_solve(args):
     from ._solve import solve
 
     path = Path(args.problem) if args.problem else DEFAULT_PROBLEM
+    if not path.exists():
+        raise OcframeError(f"problem file {path} does not exist"
+                           + ("" if args.problem else " (the default needs the source checkout: pip install -e .)"))
     problem = load_problem(path, parse_overrides(args.set))
     out = Path(args.out or Path("results") / problem.name)
     print(f"solving {path} -> {out}/", file=sys.stderr)

@@ -214,6 +214,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
                     sol.costs[k] = v
     sol.violations = violations
     sol.violations.update(path_violations(built, traj))
+    sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
+    sol.extra["model_path"] = str(model.path)
     for key, spec in built.problem.report.items():
         sol.extra[key] = _reported(built, traj, key, spec)
     return sol

@@ -551,7 +551,8 @@ class Model:
                  f"gravity {self.gravity} m/s^2, total mass {self.total_mass:.6g} kg", "tree:"]
 
         def walk(link, depth):
-            j = "root, fixed" if link.parent is None else f"joint {link.joint}"
+            j = "root, fixed" if link.parent is None else f"joint {link.joint}" + (
+                "" if link.at is None else f" at {link.at} m along {link.parent}")
             lines.append(f"  {'  ' * depth}{link.name} ({j}): length {link.length} m, mass {link.mass} kg, "
                          f"com {link.com} m, inertia {link.inertia} kg m^2")
             for c in kids[link.name]:

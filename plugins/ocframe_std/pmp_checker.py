@@ -1,0 +1,354 @@
+"""Checker ``pmp-bang-off-bang``: is a solution's torque bang-off-bang, and does it obey (18)?
+
+Two independent reports per joint (see docs/pmp.md for the theory and the derivation):
+
+* **Structure.** Every sample of tau_i on the solution's grid (50 points per subinterval) is
+  classified as ``lower`` (tau <= tau_min + tol_bound * span), ``upper`` (tau >= tau_max -
+  tol_bound * span), ``off`` (|tau| <= tol_off * span) or ``interior``, span = tau_max - tau_min
+  (bounds come first if the classes overlap). Time fractions are trapezoid-weighted;
+  ``bang_off_bang_fraction`` = lower + off + upper. Arcs are maximal runs of one class, after
+  single-sample blips between two samples of one class are given that class. ``switches`` counts
+  class changes between *significant* arcs (longer than ``min_arc``, default one subinterval): a
+  short transitional arc between two other arcs (e.g. the few interior samples of a steep
+  bang -> off descent) is not a switch of its own; the switch time is the middle of it.
+
+* **Maximum principle.** For a collocation solution the costate of the generalized momentum is
+  y_{n+i}(t_p) = + lambda_p / w_p, lambda_p the Ipopt multiplier of the dynamics residual
+  M q'' + C + G - tau = 0 of joint i at point p and w_p its Simpson weight (derivation and sign in
+  docs/pmp.md). tau_i(t) agrees with the maximum principle where it lies in the set of maximizers
+  of  y u - beta |u| - c u^2 / 2  over [tau_min, tau_max], beta = xi_e |q_i'|, c the effort weight
+  (c = 0: exactly formula (18), with the corrected sign form at q_i' = 0). y is interpolated
+  linearly between the collocation points; the switching function is given a relative slack
+  ``tol_switch`` (the maximizer set of every y' in [y - d, y + d], d = tol_switch * (beta + |y|))
+  and tau a slack ``tol_pmp`` * span. Spline-c3 solutions get ``{"available": false}``: their
+  dynamics multipliers are only the subgradients of the cost at tau_p (no adjoint equation links
+  them), so any tau would "agree".
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ocframe.pmp import elementary_max
+from ocframe.protocols import Option, Plugin
+
+CLASSES = ("lower", "off", "upper", "interior")
+
+
+# ---- torque limits and cost weights -------------------------------------------------------------
+
+def _torque_limits(solution, options):
+    """{joint: (lo, hi)} from the solution (in memory or solution.json), else the options."""
+    names = list(solution.joint_names)
+    found = getattr(solution, "torque_limits", None) or (getattr(solution, "extra", {}) or {}).get("torque_limits")
+    if not found:
+        built = getattr(solution, "_built", None)
+        found = dict(built.ctx.torque_limits) if built is not None else {}
+    out, source = {}, "solution"
+    for k, j in enumerate(names):
+        pair = (found or {}).get(j)
+        if pair is None or pair[0] is None or pair[1] is None:
+            lo, hi = options["tau_min"], options["tau_max"]
+            lo = lo[k] if isinstance(lo, list) else lo
+            hi = hi[k] if isinstance(hi, list) else hi
+            pair, source = (lo, hi), "options"
+        out[j] = (float(pair[0]), float(pair[1]))
+    return out, source
+
+
+def _cost_weights(solution, options):
+    """(xi_e, c, source): per-joint effective energetic weight and effort weight of the
+    Lagrangian l = sum xi_e |q' tau| + c tau^2 / 2, or None if unknown."""
+    n = len(solution.joint_names)
+
+    def per_joint(v):
+        return np.broadcast_to(np.asarray(v, float), (n,)).copy()
+
+    if options.get("xi") is not None:
+        return per_joint(options["xi"]), per_joint(options.get("zeta") or 0.0), "options"
+    spec = (getattr(solution, "extra", {}) or {}).get("cost")
+    ctx = None
+    built = getattr(solution, "_built", None)
+    if built is not None:
+        spec = {"plugin": built.problem.cost.plugin, "options": built.problem.cost.options}
+        ctx = built.ctx
+    if isinstance(spec, dict) and "plugin" in spec:
+        w = _weights_from_spec(spec["plugin"], dict(spec.get("options", {})), ctx, solution)
+        if w is not None:
+            return per_joint(w[0]), per_joint(w[1]), f"cost plugin {spec['plugin']!r}"
+    return None
+
+
+def _weights_from_spec(plugin_name, opts, ctx, solution):
+    from ocframe import _registry
+    from ocframe.protocols import check_options
+
+    if plugin_name not in ("energetic", "sthenic", "mixed"):
+        return None
+    plugin = _registry.load("costs", plugin_name)
+    opts = check_options(plugin, opts, "pmp-bang-off-bang")
+    n = len(solution.joint_names)
+    if ctx is None:
+        class _Ctx:  # what energetic.xi / sthenic.weights read
+            tau = tuple(range(n))
+            joint_names = tuple(solution.joint_names)
+            torque_limits = _torque_limits(solution, {"tau_min": -math.inf, "tau_max": math.inf})[0]
+
+            def error(self, option, message):
+                from ocframe import OcframeError
+                return OcframeError(f"pmp-bang-off-bang: cost option {option!r}: {message}")
+        ctx = _Ctx()
+    from ocframe_std import energetic, sthenic
+
+    if plugin_name == "energetic":
+        return np.asarray(energetic.xi(ctx, opts)), np.zeros(n)
+    if plugin_name == "sthenic":
+        return np.zeros(n), np.asarray(sthenic.weights(ctx, opts))
+    alpha = opts["alpha"]
+    xi = np.asarray(energetic.xi(ctx, opts)) * (1.0 - alpha) / opts["E_ref"]
+    c = alpha * np.asarray(sthenic.weights(ctx, opts)) if alpha > 0 else np.zeros(n)
+    return xi, c
+
+
+def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
+    """Cost weights from the multipliers when the cost options are not known (loaded solution):
+    xi_e = |mu_p| / w_p (mu the split multiplier) where |q' tau| is clearly nonzero; c from the
+    tau-stationarity y = c tau + xi_e |q'| sign(tau) at points where tau is strictly interior (off
+    the bounds, whose multipliers would enter) and clearly nonzero; c = 0 without such points."""
+    n = len(solution.joint_names)
+    qd, tau = traj_pts["qd"], traj_pts["tau"]
+    xi = np.zeros(n)
+    split = solution.multipliers.get("split")
+    if split is not None and len(split["t"]) == len(w):
+        mu = np.asarray(split["values"], float)
+        for j in range(n):
+            power = np.abs(qd[:, j] * tau[:, j])
+            sel = (power > 1e-3 * max(power.max(), 1e-300)) & (w > 0)
+            if sel.any():
+                xi[j] = float(np.median(np.abs(mu[sel, j]) / w[sel]))
+    c = np.zeros(n)
+    for j in range(n):
+        x = tau[:, j]
+        sel = (np.abs(x) > tol_abs[j]) & (x > lo[j] + tol_abs[j]) & (x < hi[j] - tol_abs[j])
+        if sel.any():
+            r = y[sel, j] - xi[j] * np.abs(qd[sel, j]) * np.sign(x[sel])
+            c[j] = max(float(np.dot(r, x[sel]) / np.dot(x[sel], x[sel])), 0.0)
+    return xi, c
+
+
+# ---- the maximizer --------------------------------------------------------------------------------
+
+def maximizer(y, beta, c, a, b):
+    """(lo, hi): maximizers of y u - beta |u| - c u^2 / 2 over [a, b] (c >= 0, beta >= 0).
+    c == 0: the dead zone / sign form of formula (18) (``ocframe.pmp.elementary_max``);
+    c > 0: the unique saturated soft threshold clip(sign(y) max(|y| - beta, 0) / c, a, b)."""
+    y, beta, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (y, beta, c)))
+    lo, hi = elementary_max(y, beta, a, b)
+    csafe = np.where(c > 0, c, 1.0)
+    u = np.clip(np.sign(y) * np.maximum(np.abs(y) - beta, 0.0) / csafe, a, b)
+    return np.where(c > 0, u, lo), np.where(c > 0, u, hi)
+
+
+# ---- structure ------------------------------------------------------------------------------------
+
+def _classify(tau, lo, hi, tol_bound, tol_off):
+    finite = math.isfinite(lo) and math.isfinite(hi)
+    span = hi - lo if finite else max(float(np.max(np.abs(tau))), 1e-12)
+    cls = np.full(tau.shape, 3, int)
+    cls[np.abs(tau) <= tol_off * span] = 1
+    if math.isfinite(hi):
+        cls[tau >= hi - tol_bound * span] = 2
+    if math.isfinite(lo):
+        cls[tau <= lo + tol_bound * span] = 0
+    return cls, span
+
+
+def _trapezoid_weights(t):
+    dt = np.diff(t)
+    w = np.zeros_like(t)
+    w[:-1] += dt / 2
+    w[1:] += dt / 2
+    return w
+
+
+def _runs(cls):
+    """[(class, i0, i1)] maximal runs, i1 inclusive."""
+    edges = np.flatnonzero(np.diff(cls)) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges - 1, [len(cls) - 1]])
+    return [(int(cls[a]), int(a), int(b)) for a, b in zip(starts, ends)]
+
+
+def _structure(t, tau, lo, hi, opts, min_arc):
+    cls, span = _classify(tau, lo, hi, opts["tol_bound"], opts["tol_off"])
+    # single-sample blips between two samples of one class take that class
+    blip = np.zeros(len(cls), bool)
+    blip[1:-1] = (cls[1:-1] != cls[:-2]) & (cls[:-2] == cls[2:])
+    cls = np.where(blip, np.roll(cls, 1), cls)
+    wt = _trapezoid_weights(t)
+    total = t[-1] - t[0]
+    fractions = {name: float(wt[cls == k].sum() / total) for k, name in enumerate(CLASSES)}
+    runs = _runs(cls)
+    # arc [t_start, t_end]: from the midpoint with the previous run to the midpoint with the next
+    bounds = [t[0]] + [0.5 * (t[r[2]] + t[r[2] + 1]) for r in runs[:-1]] + [t[-1]]
+    arcs = [[CLASSES[r[0]], float(bounds[k]), float(bounds[k + 1])] for k, r in enumerate(runs)]
+    significant = [a for a in arcs if a[2] - a[1] > min_arc]
+    switch_times = []
+    for prev, nxt in zip(significant[:-1], significant[1:]):
+        if prev[0] != nxt[0]:
+            switch_times.append(0.5 * (prev[2] + nxt[1]))
+    return {
+        "fractions": fractions,
+        "bang_off_bang_fraction": fractions["lower"] + fractions["off"] + fractions["upper"],
+        "switches": len(switch_times),
+        "switch_times": [float(s) for s in switch_times],
+        "arcs": arcs,
+        "span": float(span),
+    }
+
+
+# ---- costate reconstruction -----------------------------------------------------------------------
+
+def _simpson_weights(times):
+    """Hermite-Simpson quadrature weights of the collocation points (h/6, 4h/6, h/6 per element)."""
+    P = len(times)
+    N = (P - 1) // 2
+    h = (times[-1] - times[0]) / N
+    w = np.zeros(P)
+    w[0::2] = h / 3
+    w[[0, P - 1]] = h / 6
+    w[1::2] = 2 * h / 3
+    return w
+
+
+def costate(solution):
+    """(t_p, y (P, n), w_p) from the dynamics multipliers of a collocation solution, or a string:
+    the reason it cannot be done. y_{n+i}(t_p) = + lambda_p,i / w_p (see docs/pmp.md)."""
+    info = solution.parameterization or {}
+    plugin = info.get("plugin")
+    if plugin != "collocation":
+        if plugin == "spline-c3":
+            return ("spline-c3: the dynamics multipliers (knots and Gauss points) equal the cost "
+                    "subgradient at tau_p by the tau-stationarity alone; q is a global spline, so no "
+                    "adjoint equation makes lambda_p/w_p a costate (the 'agreement' would hold for any "
+                    "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\".")
+        return f"parameterization {plugin!r}: costate reconstruction is implemented for collocation only"
+    dyn = solution.multipliers.get("dynamics")
+    if dyn is None:
+        return "no multipliers of the 'dynamics' family in the solution"
+    t = np.asarray(dyn["t"], float)
+    lam = np.asarray(dyn["values"], float)
+    P = len(t)
+    if P != 2 * int(info.get("N", (P - 1) // 2)) + 1 or P < 3:
+        return f"dynamics multipliers at {P} points, expected 2N + 1 = {2 * info.get('N', 0) + 1}"
+    built = getattr(solution, "_built", None)
+    w = (np.asarray(built.transcription.weights, float)[np.asarray(built.transcription.sets["dynamics"])]
+         if built is not None else _simpson_weights(t))
+    return t, lam / w[:, None], w
+
+
+def _pmp(solution, traj, limits, opts):
+    rec = costate(solution)
+    if isinstance(rec, str):
+        return {"available": False, "reason": rec}
+    tp, yp, w = rec
+    n = len(solution.joint_names)
+    if not solution.success:
+        note = "the solve did not succeed: the multipliers are those of the last iterate"
+    else:
+        note = None
+    lo = np.array([limits[j][0] for j in solution.joint_names])
+    hi = np.array([limits[j][1] for j in solution.joint_names])
+    if not (np.all(lo < 0) and np.all(hi > 0) and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return {"available": False, "reason": "formula (18) needs finite torque bounds tau_min < 0 < tau_max "
+                                               "for every joint (give tau_min/tau_max options)"}
+    span = hi - lo
+    weights = _cost_weights(solution, opts)
+    if weights is None:
+        pts = solution.trajectory(tp)
+        xi, c = _infer_weights(solution, yp, w, pts, opts["tol_off"] * span, lo, hi)
+        source = "inferred from the split and dynamics multipliers (cost options not in solution.json)"
+    else:
+        xi, c, source = weights
+    t = np.asarray(traj["t"], float)
+    y = np.stack([np.interp(t, tp, yp[:, j]) for j in range(n)], -1)
+    qd, tau = np.asarray(traj["qd"], float), np.asarray(traj["tau"], float)
+    beta = xi[None, :] * np.abs(qd)
+    d = opts["tol_switch"] * (beta + np.abs(y))
+    lo_set, _ = maximizer(y - d, beta, c[None, :], lo, hi)
+    _, hi_set = maximizer(y + d, beta, c[None, :], lo, hi)
+    slack = opts["tol_pmp"] * span[None, :]
+    ok = (tau >= lo_set - slack) & (tau <= hi_set + slack)
+    wt = _trapezoid_weights(t)
+    agree = (wt[:, None] * ok).sum(0) / wt.sum()
+    out = {
+        "available": True,
+        "costate": "y_{n+i}(t_p) = +lambda_p / w_p (Ipopt dynamics multiplier over Simpson weight)",
+        "weights_source": source,
+        "xi_effective": xi.tolist(),
+        "effort_weight": c.tolist(),
+        "formula": "(18) dead zone" if np.all(c == 0) else "saturated soft threshold (mixed cost, c > 0)",
+        "agreement": {j: float(agree[k]) for k, j in enumerate(solution.joint_names)},
+        "costate_points": {"t": tp.tolist(), "y": yp.tolist()},
+    }
+    if note:
+        out["note"] = note
+    return out
+
+
+# ---- the checker ----------------------------------------------------------------------------------
+
+def check(solution, options: dict) -> dict:
+    limits, lsource = _torque_limits(solution, options)
+    traj = solution.trajectory()
+    t = np.asarray(traj["t"], float)
+    tau = np.asarray(traj["tau"], float)
+    knots = np.asarray(solution.knots, float)
+    min_arc = options["min_arc"]
+    if min_arc is None or min_arc < 0:
+        min_arc = float(np.max(np.diff(knots))) if len(knots) > 1 else 0.0
+    joints = {}
+    for k, j in enumerate(solution.joint_names):
+        joints[j] = _structure(t, tau[:, k], *limits[j], options, min_arc)
+        joints[j]["limits"] = list(limits[j])
+    pmp = _pmp(solution, traj, limits, options)
+    for j in joints:
+        joints[j]["pmp_agreement"] = pmp["agreement"][j] if pmp["available"] else None
+    names = list(joints)
+    overall = {
+        "fractions": {c: float(np.mean([joints[j]["fractions"][c] for j in names])) for c in CLASSES},
+        "bang_off_bang_fraction": float(np.mean([joints[j]["bang_off_bang_fraction"] for j in names])),
+        "switches": int(sum(joints[j]["switches"] for j in names)),
+        "pmp_agreement": (float(np.mean([joints[j]["pmp_agreement"] for j in names]))
+                          if pmp["available"] else None),
+    }
+    return {
+        "joints": joints,
+        "overall": overall,
+        "pmp": pmp,
+        "torque_limits_source": lsource,
+        "options": {**options, "min_arc": min_arc},
+    }
+
+
+plugin = Plugin(
+    name="pmp-bang-off-bang",
+    description="Bang-off-bang structure of the torques and agreement with the maximum principle, formula (18)",
+    options={
+        "tol_bound": Option(0.02, "at a bound: within tol_bound * (tau_max - tau_min) of it", kind="float"),
+        "tol_off": Option(0.02, "off: |tau| <= tol_off * (tau_max - tau_min)", kind="float"),
+        "tol_pmp": Option(0.02, "agreement: tau within tol_pmp * span of the maximizer set", kind="float"),
+        "tol_switch": Option(0.02, "relative slack of the switching function y vs xi |q'|", kind="float"),
+        "min_arc": Option(None, "shorter arcs are transitions, not switches (default: one subinterval)",
+                          unit="s"),
+        "tau_min": Option(-math.inf, "lower torque bound if the solution has none (number or list)",
+                          unit="N m", kind="floats"),
+        "tau_max": Option(math.inf, "upper torque bound if the solution has none (number or list)",
+                          unit="N m", kind="floats"),
+        "xi": Option(None, "effective energetic weight per joint (default: from the cost)"),
+        "zeta": Option(None, "effective effort weight c per joint, l = xi|q' tau| + c tau^2/2 "
+                             "(default: from the cost)"),
+    },
+    check=check,
+)

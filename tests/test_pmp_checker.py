@@ -1,0 +1,162 @@
+"""The pmp-bang-off-bang checker on the rotor (q'' = tau) with a known bang-off-bang optimum.
+
+tests/data/bang_rotor.toml: from rest at q = 0 to rest at q = D = 1 in T = 1 s, |tau| <= b = 8,
+minimizing J_e = int |q' tau| dt (mixed with alpha = 0, E_ref = 1). The optimum accelerates at +b,
+coasts at v_c = b t1, decelerates at -b, with t1 = (T - sqrt(T^2 - 4 D / b)) / 2; J_e = v_c^2.
+Its costate (H = y1 v + y2 u - |v||u|): y1 = 2 v_c / (T - 2 t1) constant, y2 linear on each arc,
+y2(t1) = v_c, y2(T - t1) = -v_c.
+"""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocframe import _registry
+from ocframe._checks import run_checks
+from ocframe._solve import Solution, solve
+from ocframe.pmp import elementary_max
+from ocframe.protocols import check_options
+
+DATA = Path(__file__).resolve().parent / "data"
+PROBLEM = DATA / "bang_rotor.toml"
+T, D, B, N = 1.0, 1.0, 8.0, 40
+T1 = (T - math.sqrt(T**2 - 4 * D / B)) / 2
+VC = B * T1
+
+
+def _checker():
+    plugin = _registry.load("checkers", "pmp-bang-off-bang")
+    return plugin, check_options(plugin, {}, "test")
+
+
+def analytic_costate(t):
+    y1 = 2 * VC / (T - 2 * T1)
+    t = np.asarray(t, float)
+    y2 = VC - y1 * (t - T1)  # coast
+    y2 = np.where(t < T1, VC + (B - y1) * (t - T1), y2)
+    y2 = np.where(t > T - T1, -VC + (B - y1) * (t - (T - T1)), y2)
+    return y2
+
+
+@pytest.fixture(scope="module")
+def bang():
+    sol = solve(PROBLEM, overrides={"alpha": 0.0, "N": N, "scheme": "collocation"})
+    assert sol.success, sol
+    plugin, opts = _checker()
+    return sol, plugin.check(sol, opts)
+
+
+def test_bang_off_bang_structure(bang):
+    sol, r = bang
+    x = r["joints"]["x"]
+    assert x["bang_off_bang_fraction"] >= 0.9
+    assert x["fractions"]["upper"] == pytest.approx(T1, abs=0.02)
+    assert x["fractions"]["lower"] == pytest.approx(T1, abs=0.02)
+    assert x["fractions"]["off"] == pytest.approx(T - 2 * T1, abs=0.04)
+    assert x["switches"] == 2
+    step = T / N / 2  # collocation points are h/2 apart
+    assert x["switch_times"] == pytest.approx([T1, T - T1], abs=2 * step)
+    big = [a[0] for a in x["arcs"] if a[2] - a[1] > T / N]
+    assert big == ["upper", "off", "lower"]
+    assert r["overall"]["bang_off_bang_fraction"] == x["bang_off_bang_fraction"]
+    assert sol.costs["J_e"] == pytest.approx(VC**2, rel=5e-3)
+    json.dumps(r)  # JSON-serializable
+
+
+def test_pmp_agreement_and_costate(bang):
+    sol, r = bang
+    assert r["pmp"]["available"]
+    assert r["pmp"]["formula"].startswith("(18)")
+    assert r["joints"]["x"]["pmp_agreement"] >= 0.9
+    # the reconstructed costate y = +lambda/w is the analytic one
+    t = np.asarray(r["pmp"]["costate_points"]["t"])
+    y = np.asarray(r["pmp"]["costate_points"]["y"])[:, 0]
+    assert np.max(np.abs(y - analytic_costate(t))) < 0.03 * VC
+    # the opposite sign (-lambda/w) would contradict (18) almost everywhere: tau = +b where y < 0
+    acc = (t > 0.02) & (t < T1 - 0.02)
+    lo, hi = elementary_max(-y[acc], np.abs(sol.trajectory(t[acc])["qd"][:, 0]), -B, B)
+    assert np.all(hi < B / 2)
+
+
+def test_loaded_solution_same_report(bang, tmp_path):
+    sol, r = bang
+    loaded = Solution.load(sol.save(tmp_path / "bang"))
+    plugin, opts = _checker()
+    r2 = plugin.check(loaded, opts)
+    assert r2["joints"]["x"]["switch_times"] == pytest.approx(r["joints"]["x"]["switch_times"], abs=1e-3)
+    assert r2["joints"]["x"]["bang_off_bang_fraction"] == pytest.approx(
+        r["joints"]["x"]["bang_off_bang_fraction"], abs=0.01)
+    # cost weights inferred from the split multipliers when solution.json lacks the cost options
+    assert r2["pmp"]["xi_effective"][0] == pytest.approx(1.0, rel=1e-3)
+    assert r2["joints"]["x"]["pmp_agreement"] >= 0.9
+
+
+def test_sthenic_is_interior():
+    sol = solve(PROBLEM, overrides={"alpha": 1.0, "N": 20, "scheme": "collocation"})
+    assert sol.success
+    plugin, opts = _checker()
+    r = plugin.check(sol, opts)
+    x = r["joints"]["x"]
+    traj = sol.trajectory()
+    assert np.max(np.abs(traj["tau"][:, 0] - (6 - 12 * traj["t"]))) < 1e-6
+    assert x["fractions"]["interior"] >= 0.9
+    assert x["fractions"]["upper"] == x["fractions"]["lower"] == 0.0
+    assert x["bang_off_bang_fraction"] < 0.1  # only the zero crossing at t = 0.5 is "off"
+    assert r["pmp"]["formula"].startswith("saturated")
+    assert x["pmp_agreement"] >= 0.9
+
+
+def test_spline_c3_pmp_unavailable():
+    sol = solve(PROBLEM, overrides={"alpha": 1.0, "N": 6, "scheme": "spline-c3"})
+    plugin, opts = _checker()
+    r = plugin.check(sol, opts)
+    assert r["pmp"]["available"] is False and "spline-c3" in r["pmp"]["reason"]
+    assert r["joints"]["x"]["pmp_agreement"] is None
+    assert r["joints"]["x"]["fractions"]["interior"] >= 0.9
+
+
+def test_maximizer():
+    from ocframe_std.pmp_checker import maximizer
+
+    y = np.array([-3.0, -1.0, 0.5, 1.0, 3.0])
+    lo, hi = maximizer(y, 1.0, 0.0, -2.0, 4.0)
+    elo, ehi = elementary_max(y, 1.0, -2.0, 4.0)
+    assert np.array_equal(lo, elo) and np.array_equal(hi, ehi)
+    lo, hi = maximizer(y, 1.0, 0.5, -2.0, 4.0)  # clip(soft(y, 1) / 0.5)
+    assert np.allclose(lo, [-2.0, 0.0, 0.0, 0.0, 4.0]) and np.array_equal(lo, hi)
+
+
+def test_structure_blips_and_transitions():
+    from ocframe_std.pmp_checker import _structure
+
+    t = np.linspace(0, 1, 101)
+    tau = np.where(t < 0.3, 8.0, 0.0)
+    tau[50] = 3.0                                     # one-sample blip: ignored
+    tau[(t >= 0.3) & (t < 0.32)] = 4.0                # short transition: not a switch
+    opts = {"tol_bound": 0.02, "tol_off": 0.02}
+    s = _structure(t, tau, -8.0, 8.0, opts, min_arc=0.05)
+    assert s["switches"] == 1
+    assert s["switch_times"] == pytest.approx([0.31], abs=0.011)
+    assert s["fractions"]["interior"] == pytest.approx(0.02, abs=0.011)
+    assert sum(s["fractions"].values()) == pytest.approx(1.0)
+
+
+def test_ocframe_check_writes_checks_json(bang, tmp_path, capsys):
+    sol, _ = bang
+    d = sol.save(tmp_path / "sol")
+    assert run_checks(d) == 0
+    text = capsys.readouterr().out
+    assert "pmp-bang-off-bang" in text and "PMP (18)" in text
+    data = json.loads((d / "checks.json").read_text())
+    r = data["pmp-bang-off-bang"]
+    assert set(r) >= {"joints", "overall", "options", "pmp"}
+    assert set(r["joints"]["x"]) >= {"fractions", "bang_off_bang_fraction", "switches", "arcs", "pmp_agreement"}
+    # and through the command line
+    (d / "checks.json").unlink()
+    p = subprocess.run([sys.executable, "-m", "ocframe._cli", "check", str(d)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert (d / "checks.json").exists()

@@ -1,0 +1,82 @@
+"""Figures of a saved solution: a real tiny handstand solve (N = 3), plotted, and degraded inputs."""
+import json
+import shutil
+
+import pytest
+
+from conftest import HANDSTAND_MODEL, ROOT
+
+PNG_MIN_BYTES = 10_000
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    from ocframe._solve import solve
+
+    sol = solve(ROOT / "examples" / "handstand" / "free.toml", overrides={"N": 3})
+    out = tmp_path_factory.mktemp("hs3")
+    sol.save(out)
+    # The solver may or may not record these yet: make sure the full set of figures is exercised.
+    path = out / "solution.json"
+    d = json.loads(path.read_text())
+    d.setdefault("model_path", str(HANDSTAND_MODEL))
+    d.setdefault("torque_limits", {j: [-100.0, 100.0] for j in d["joint_names"]})
+    path.write_text(json.dumps(d))
+    return out
+
+
+def test_plot_solution_writes_all_figures(saved):
+    from PIL import Image
+
+    from ocframe._plots import plot_solution
+
+    paths = plot_solution(saved)
+    names = sorted(p.name for p in paths)
+    assert names == ["contact.png", "stick.gif", "stick.png", "torques.png"]
+    for p in paths:
+        assert p.parent == saved and p.exists()
+        if p.suffix == ".png":
+            assert p.stat().st_size > PNG_MIN_BYTES, p
+            with Image.open(p) as im:
+                assert im.format == "PNG" and min(im.size) > 300
+    with Image.open(saved / "stick.gif") as im:
+        assert im.n_frames > 1
+
+
+def test_no_pyplot_figures_leak(saved):
+    import matplotlib.pyplot as plt
+
+    from ocframe._plots import plot_solution
+
+    before = len(plt.get_fignums())
+    plot_solution(saved, gif=False)
+    assert len(plt.get_fignums()) == before
+
+
+def test_degrades_without_model_and_bounds(saved, tmp_path):
+    from ocframe._plots import plot_solution
+
+    d = tmp_path / "bare"
+    shutil.copytree(saved, d)
+    for f in d.glob("*.png"):
+        f.unlink()
+    (d / "stick.gif").unlink()
+    data = json.loads((d / "solution.json").read_text())
+    data.pop("model_path", None)
+    data.pop("torque_limits", None)
+    (d / "solution.json").write_text(json.dumps(data))
+    names = sorted(p.name for p in plot_solution(d))
+    assert names == ["contact.png", "torques.png"]
+
+
+def test_plot_comparison(saved, tmp_path):
+    from ocframe._plots import plot_comparison
+
+    other = tmp_path / "other"
+    shutil.copytree(saved, other)
+    t = plot_comparison([saved, other], tmp_path / "cmp_torques.png")
+    s = plot_comparison([saved, other], tmp_path / "cmp_stick.png", kind="stick")
+    for p in (t, s):
+        assert p.exists() and p.stat().st_size > PNG_MIN_BYTES
+    with pytest.raises(ValueError):
+        plot_comparison([saved], tmp_path / "x.png", kind="nope")

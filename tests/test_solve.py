@@ -1,0 +1,205 @@
+"""End-to-end solves against optimal controls known independently of ocframe.
+
+* the double integrator (tests/data/double_integrator.toml): u = 6 - 12 t, J = 6, exactly
+  representable by both parameterizations, so every N must hit it to solver tolerance;
+* the pendulum swing-up (tests/data/pendulum_swingup.toml): the optimum is computed here from
+  Pontryagin's conditions with scipy's solve_bvp, and both parameterizations must converge to it;
+* a failed solve is data (success = False, Ipopt's status, saved and loaded back);
+* bad input raises OcframeError naming the culprit.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_bvp
+
+from ocframe._errors import OcframeError
+from ocframe._problem import load_problem
+from ocframe._solve import Solution, build, solve
+
+DATA = Path(__file__).resolve().parent / "data"
+DOUBLE_INTEGRATOR = DATA / "double_integrator.toml"
+SWINGUP = DATA / "pendulum_swingup.toml"
+SCHEMES = ["spline-c3", "collocation"]
+
+
+# ---- double integrator ----------------------------------------------------------------------------
+@pytest.mark.parametrize("N", [2, 4, 8])
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_double_integrator(scheme, N):
+    sol = solve(DOUBLE_INTEGRATOR, overrides={"N": N, "scheme": scheme})
+    assert sol.success, sol
+    assert sol.status == 0
+    assert sol.objective == pytest.approx(6.0, rel=1e-8)
+    assert sol.costs["J"] == pytest.approx(6.0, rel=1e-8)
+    assert sol.costs["J_s"] == pytest.approx(6.0, rel=1e-8)
+    t = np.linspace(0.0, 1.0, 101)
+    tr = sol.trajectory(t)
+    for key in ("q", "qd", "qdd", "tau"):
+        assert tr[key].shape == (len(t), 1)
+    np.testing.assert_allclose(tr["tau"][:, 0], 6 - 12 * t, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(tr["qdd"][:, 0], 6 - 12 * t, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(tr["qd"][:, 0], 6 * t - 6 * t**2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(tr["q"][:, 0], 3 * t**2 - 2 * t**3, rtol=0, atol=1e-6)
+
+
+# ---- pendulum swing-up ----------------------------------------------------------------------------
+# pendulum.toml: rod of mass m = 1, length 1, centre of mass at c = 0.5, inertia 1/12 about it; the
+# pivot link is the fixed root, so q is the rod's absolute angle (0 along +x, y_G = c sin q) and
+#   I_p q'' + m g c cos q = tau,   I_p = 1/12 + m c^2 = 1/3,   m g c = 4.905.
+I_P = 1.0 / 12.0 + 0.25
+MGC = 9.81 * 0.5
+
+
+def pontryagin_swingup(T):
+    """The optimum of min 1/2 int tau^2 from (q, q') = (-pi/2, 0) to (pi/2, 0) in time T.
+
+    States (q, w), costates (p1, p2), H = tau^2/2 + p1 w + p2 (tau - MGC cos q) / I_P:
+    dH/dtau = 0 gives tau = -p2 / I_P; p1' = -dH/dq = -p2 MGC sin q / I_P; p2' = -dH/dw = -p1.
+    A fifth state accumulates the cost. Returns (J*, sol(t) -> (q, w, p1, p2, J), tau(t))."""
+
+    def rhs(t, y):
+        q, w, p1, p2, _ = y
+        tau = -p2 / I_P
+        return np.vstack([w, (tau - MGC * np.cos(q)) / I_P, -p2 * MGC * np.sin(q) / I_P, -p1,
+                          0.5 * tau**2])
+
+    def bc(a, b):
+        return np.array([a[0] + math.pi / 2, a[1], b[0] - math.pi / 2, b[1], a[4]])
+
+    t = np.linspace(0.0, T, 101)
+    q = -math.pi / 2 + math.pi * t / T  # the same straight swing the problem file guesses
+    y0 = np.vstack([q, np.full_like(t, math.pi / T), np.zeros_like(t), -I_P * MGC * np.cos(q),
+                    np.zeros_like(t)])
+    res = solve_bvp(rhs, bc, t, y0, tol=1e-10, max_nodes=200000)
+    assert res.success, res.message
+    return float(res.sol(T)[4]), res.sol, (lambda s: -res.sol(s)[3] / I_P)
+
+
+@pytest.fixture(scope="module")
+def swingup_optimum():
+    T = load_problem(SWINGUP).duration
+    J, sol, tau = pontryagin_swingup(T)
+    # Pontryagin's answer is a genuine trajectory of the pendulum: integrating the dynamics forward
+    # under its tau from rest at -pi/2 lands upright at rest.
+    from scipy.integrate import solve_ivp
+
+    fwd = solve_ivp(lambda t, y: [y[1], (tau(t) - MGC * np.cos(y[0])) / I_P, 0.5 * tau(t) ** 2],
+                    (0.0, T), [-math.pi / 2, 0.0, 0.0], rtol=1e-11, atol=1e-11)
+    assert fwd.y[0, -1] == pytest.approx(math.pi / 2, abs=1e-6)
+    assert fwd.y[1, -1] == pytest.approx(0.0, abs=1e-6)
+    assert fwd.y[2, -1] == pytest.approx(J, rel=1e-7)
+    return T, J, sol, tau
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_pendulum_swingup_converges_to_pontryagin(scheme, swingup_optimum):
+    T, J_star, bvp, tau_star = swingup_optimum
+    errors, finest = [], None
+    for N in (4, 8, 16):
+        sol = solve(SWINGUP, overrides={"N": N, "scheme": scheme})
+        assert sol.success, (N, sol)
+        assert sol.costs["J_s"] == pytest.approx(sol.objective, rel=1e-10)
+        errors.append(abs(sol.objective - J_star) / J_star)
+        finest = sol
+    assert errors[0] > errors[1] > errors[2], f"{scheme}: relative cost errors {errors} do not decrease"
+    assert errors[2] < 1e-3, f"{scheme}: N = 16 is {errors[2]:.2e} from J* = {J_star:.8g}"
+    # ...and the trajectory is Pontryagin's.
+    t = np.linspace(0.0, T, 61)
+    tr = finest.trajectory(t)
+    np.testing.assert_allclose(tr["q"][:, 0], bvp(t)[0], rtol=0, atol=2e-3)
+    np.testing.assert_allclose(tr["qd"][:, 0], bvp(t)[1], rtol=0, atol=1e-2)
+    scale = np.max(np.abs(tau_star(t)))
+    np.testing.assert_allclose(tr["tau"][:, 0], tau_star(t), rtol=0, atol=2.5e-2 * scale)
+    assert tr["q"][0, 0] == pytest.approx(-math.pi / 2, abs=1e-8)
+    assert tr["q"][-1, 0] == pytest.approx(math.pi / 2, abs=1e-8)
+
+
+# ---- a failed solve is data ------------------------------------------------------------------------
+def test_failed_solve_is_data(tmp_path):
+    problem = load_problem(SWINGUP)
+    problem.solver = {"ipopt": {"max_iter": 2}}
+    sol = solve(problem)
+    assert sol.success is False
+    assert sol.status == -1  # Ipopt's Maximum_Iterations_Exceeded
+    assert sol.status_msg == "Maximum number of iterations exceeded (can be specified by an option)."
+    assert sol.iterations == 2
+    assert math.isfinite(sol.objective)
+    out = sol.save(tmp_path / "failed")
+    d = json.loads((out / "solution.json").read_text())
+    assert d["success"] is False
+    assert d["status_code"] == -1
+    assert d["status"] == sol.status_msg
+    back = Solution.load(out)
+    assert back.success is False
+    assert back.status == -1
+    assert back.status_msg == sol.status_msg
+    assert back.objective == pytest.approx(sol.objective, rel=1e-12)
+    assert back.costs["J_s"] == pytest.approx(sol.costs["J_s"], rel=1e-12)
+    t = sol.grid()[::13]  # a loaded solution interpolates its saved grid: compare on that grid
+    np.testing.assert_allclose(back.trajectory(t)["q"], sol.trajectory(t)["q"], rtol=0, atol=1e-8)
+
+
+# ---- bad input -------------------------------------------------------------------------------------
+def _problem_file(tmp_path, text, name="bad.toml"):
+    """A problem file in tmp_path on the rotor model."""
+    path = tmp_path / name
+    path.write_text(f'model = "{DATA / "rotor.toml"}"\nduration = 1.0\n' + text)
+    return path
+
+
+def test_unknown_parameter_override():
+    with pytest.raises(OcframeError, match=r"--set Nx: no such parameter; \[parameters\] defines N, scheme"):
+        load_problem(DOUBLE_INTEGRATOR, {"Nx": 3})
+
+
+def test_ill_typed_parameter_override():
+    with pytest.raises(OcframeError, match=r"--set N='four': expected a int"):
+        load_problem(DOUBLE_INTEGRATOR, {"N": "four"})
+
+
+def test_unknown_parameterization_plugin_lists_available():
+    problem = load_problem(DOUBLE_INTEGRATOR, {"scheme": "spline-c4"})
+    with pytest.raises(OcframeError, match=r"no ocframe\.parameterizations plugin named 'spline-c4'; "
+                                           r"available: .*collocation.*spline-c3"):
+        build(problem)
+    with pytest.raises(OcframeError, match="spline-c4"):
+        solve(DOUBLE_INTEGRATOR, overrides={"scheme": "spline-c4"})
+
+
+def test_unknown_cost_and_constraint_plugins_list_available(tmp_path):
+    path = _problem_file(tmp_path, '[parameterization]\nplugin = "collocation"\n'
+                                   '[cost]\nplugin = "sthenik"\n')
+    with pytest.raises(OcframeError, match=r"no ocframe\.costs plugin named 'sthenik'; available: .*sthenic"):
+        solve(path)
+    path = _problem_file(tmp_path, '[parameterization]\nplugin = "collocation"\n'
+                                   '[cost]\nplugin = "sthenic"\nweights = 1.0\n'
+                                   '[[constraints]]\nplugin = "initial_state"\nq = 0.0\n')
+    with pytest.raises(OcframeError, match=r"no ocframe\.constraints plugin named 'initial_state'; "
+                                           r"available: .*initial-state"):
+        solve(path)
+
+
+@pytest.mark.parametrize("table, plugin, option", [
+    ('[parameterization]\nplugin = "spline-c3"\nNN = 4\n[cost]\nplugin = "sthenic"\nweights = 1.0\n',
+     "spline-c3", "NN"),
+    ('[parameterization]\nplugin = "collocation"\n[cost]\nplugin = "sthenic"\nweight = 1.0\n',
+     "sthenic", "weight"),
+    ('[parameterization]\nplugin = "collocation"\n[cost]\nplugin = "sthenic"\nweights = 1.0\n'
+     '[[constraints]]\nplugin = "final-state"\nq = 1.0\nqdot = 0.0\n', "final-state", "qdot"),
+])
+def test_misnamed_option_names_plugin_and_option(tmp_path, table, plugin, option):
+    path = _problem_file(tmp_path, table)
+    with pytest.raises(OcframeError, match=rf"bad\.toml: .*plugin '{plugin}' has no option '{option}'; "
+                                           r"its options are "):
+        solve(path)
+
+
+def test_unknown_top_level_key(tmp_path):
+    path = _problem_file(tmp_path, '[parameterisation]\nplugin = "collocation"\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: unknown key 'parameterisation'"):
+        load_problem(path)

@@ -20,7 +20,7 @@ Two independent reports per joint (see docs/pmp.md for the theory and the deriva
   (c = 0: exactly formula (18), with the corrected sign form at q_i' = 0). y is interpolated
   linearly between the collocation points; the switching function is given a relative slack
   ``tol_switch`` (the maximizer set of every y' in [y - d, y + d], d = tol_switch * (beta + |y|))
-  and tau a slack ``tol_pmp`` * span. Spline-c3 solutions get ``{"available": false}``: their
+  plus an absolute floor ``tol_y`` * max_p(|y_p| + beta_p), and tau a slack ``tol_pmp`` * span. Spline-c3 solutions get ``{"available": false}``: their
   dynamics multipliers are only the subgradients of the cost at tau_p (no adjoint equation links
   them), so any tau would "agree".
 """
@@ -275,13 +275,26 @@ def _pmp(solution, traj, limits, opts):
     y = np.stack([np.interp(t, tp, yp[:, j]) for j in range(n)], -1)
     qd, tau = np.asarray(traj["qd"], float), np.asarray(traj["tau"], float)
     beta = xi[None, :] * np.abs(qd)
-    d = opts["tol_switch"] * (beta + np.abs(y))
+    # switching-function slack: relative, plus an absolute floor tol_y * (scale of y and beta of the
+    # joint), so that y ~ 1e-9 (barrier noise) at q' ~ 0 counts as the singular case y = beta = 0
+    floor = opts["tol_y"] * np.max(np.abs(yp) + xi[None, :] * np.abs(np.asarray(
+        solution.trajectory(tp)["qd"], float)), axis=0)[None, :]
+    d = opts["tol_switch"] * (beta + np.abs(y)) + floor
     lo_set, _ = maximizer(y - d, beta, c[None, :], lo, hi)
     _, hi_set = maximizer(y + d, beta, c[None, :], lo, hi)
     slack = opts["tol_pmp"] * span[None, :]
     ok = (tau >= lo_set - slack) & (tau <= hi_set + slack)
     wt = _trapezoid_weights(t)
     agree = (wt[:, None] * ok).sum(0) / wt.sum()
+    # the same test at the collocation points only: there it is the discrete tau-stationarity (KKT),
+    # so a low value means an unconverged solve or wrong cost weights, not an unresolved optimum
+    pts = solution.trajectory(tp)
+    bp = xi[None, :] * np.abs(np.asarray(pts["qd"], float))
+    dp = opts["tol_switch"] * (bp + np.abs(yp)) + floor
+    lp, _ = maximizer(yp - dp, bp, c[None, :], lo, hi)
+    _, hp = maximizer(yp + dp, bp, c[None, :], lo, hi)
+    taup = np.asarray(pts["tau"], float)
+    at_points = ((taup >= lp - slack) & (taup <= hp + slack)).mean(0)
     out = {
         "available": True,
         "costate": "y_{n+i}(t_p) = +lambda_p / w_p (Ipopt dynamics multiplier over Simpson weight)",
@@ -290,6 +303,7 @@ def _pmp(solution, traj, limits, opts):
         "effort_weight": c.tolist(),
         "formula": "(18) dead zone" if np.all(c == 0) else "saturated soft threshold (mixed cost, c > 0)",
         "agreement": {j: float(agree[k]) for k, j in enumerate(solution.joint_names)},
+        "agreement_at_points": {j: float(at_points[k]) for k, j in enumerate(solution.joint_names)},
         "costate_points": {"t": tp.tolist(), "y": yp.tolist()},
     }
     if note:
@@ -340,6 +354,8 @@ plugin = Plugin(
         "tol_off": Option(0.02, "off: |tau| <= tol_off * (tau_max - tau_min)", kind="float"),
         "tol_pmp": Option(0.02, "agreement: tau within tol_pmp * span of the maximizer set", kind="float"),
         "tol_switch": Option(0.02, "relative slack of the switching function y vs xi |q'|", kind="float"),
+        "tol_y": Option(1e-3, "absolute slack of the switching function, relative to the joint's "
+                              "max |y| + xi |q'|", kind="float"),
         "min_arc": Option(None, "shorter arcs are transitions, not switches (default: one subinterval)",
                           unit="s"),
         "tau_min": Option(-math.inf, "lower torque bound if the solution has none (number or list)",

@@ -25,8 +25,8 @@ from ._transcription import Transcription, add_contribution, add_dynamics, set_o
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
-DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes",
-                 "mu_strategy": "adaptive"}
+DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes", "mu_strategy": "adaptive"
+}
 
 SAMPLES_PER_INTERVAL = 50
 

@@ -73,17 +73,7 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         pts = _points(tr, aux.at, who)
         var = pyo.Var(range(len(pts)), range(len(aux.symbols)), bounds=(aux.lower, aux.upper))
         block.add_component(f"aux_{aux.name}", var)
-        init = aux.init
-        if isinstance(init, sp.Basic):
-            f = sp.lambdify(symbols, init, "numpy")
-            for i, p in enumerate(pts):
-                pv = tr.point_vars(ctx, p)
-                vals = [pyo.value(pv[s]) if s in pv else 0.0 for s in symbols]
-                for k in range(len(aux.symbols)):
-                    var[i, k].set_value(float(f(*vals)[k] if np.ndim(f(*vals)) else f(*vals)))
-        else:
-            for idx in var:
-                var[idx].set_value(float(init))
+        _initialize(var, aux, pts, symbols, ctx, tr)
         for i, p in enumerate(pts):
             tr.aux.setdefault(int(p), {}).update({s: var[i, k] for k, s in enumerate(aux.symbols)})
         ctx_syms = tuple(aux.symbols)
@@ -103,6 +93,23 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
                             (ctx.t,), _params(tr, pts), tr.weights[pts], pts, expressions=expressions)
         terms.append((term.coefficient, block.component(term.name)))
     return fams, terms
+
+
+def _initialize(var, aux, pts, symbols, ctx, tr):
+    """Auxiliary start values: a number, or SymPy expressions (one per symbol) of the point's
+    variables, evaluated at their initial values (e.g. p+ = max(q' tau, 0))."""
+    init = aux.init
+    if isinstance(init, (int, float)):
+        for idx in var:
+            var[idx].set_value(float(init))
+        return
+    rows = list(init) if isinstance(init, (list, tuple, sp.MatrixBase)) else [init]
+    f = sp.lambdify(symbols, rows, "numpy")
+    for i, p in enumerate(pts):
+        pv = tr.point_vars(ctx, int(p))
+        vals = f(*[pyo.value(pv[s]) if s in pv else 0.0 for s in symbols])
+        for k in range(len(aux.symbols)):
+            var[i, k].set_value(float(vals[k]))
 
 
 def _all_symbols(ctx, tr):

@@ -62,6 +62,139 @@ class _Scatter:
         return np.bincount(self.target, weights=values, minlength=len(self.rows))
 
 
+class _Inputs:
+    """How one family's inputs at its P points depend on the NLP primals.
+
+    Each input k is either a *selection* (at every point one free variable, coefficient 1: the
+    pointwise q, tau, slacks of a collocation model) or *linear* (a linear Pyomo expression of
+    variables: the spline's q(t_p) = B(t_p) X). Linear inputs are held as a dense map
+    A (P, n_lin, |S|) onto the sorted union S of their columns, so the chain rule is two batched
+    matrix products; selections are plain gathers. z_p = const_p + (selection, A_p x_S).
+    """
+
+    def __init__(self, fd: FamilyData, resolve, n: int):
+        P, nin = len(fd.inputs), fd.family.n_in
+        terms = [[resolve(obj) for obj in row] for row in fd.inputs]  # (cols, coefs, const)
+        self.P, self.nin = P, nin
+        self.const = np.zeros((P, nin))
+        sel = [k for k in range(nin)
+               if all(len(terms[p][k][0]) == 1 and terms[p][k][1][0] == 1.0 and terms[p][k][2] == 0.0
+                      for p in range(P))]
+        while True:  # a selected variable that a linear input also uses is itself handled as linear
+            lin = [k for k in range(nin) if k not in sel]
+            cols = sorted({c for p in range(P) for k in lin for c in terms[p][k][0]})
+            shared = set(cols)
+            demote = [k for k in sel if any(terms[p][k][0][0] in shared for p in range(P))]
+            if not demote:
+                break
+            sel = [k for k in sel if k not in demote]
+        self.sel = np.array(sel, np.int64)
+        self.lin = np.array(lin, np.int64)
+        self.selidx = np.array([[terms[p][k][0][0] for k in self.sel] for p in range(P)],
+                               np.int64).reshape(P, len(self.sel))
+        self.S = np.array(cols, np.int64)
+        where = {c: i for i, c in enumerate(cols)}
+        self.A = np.zeros((P, len(self.lin), len(cols)))
+        for p in range(P):
+            for a, k in enumerate(self.lin):
+                cs, vs, c0 = terms[p][k]
+                for c, v in zip(cs, vs):
+                    self.A[p, a, where[c]] += v
+                self.const[p, k] = c0
+        f = fd.family
+        self.f = f
+        # Jacobian pattern: structural (row, selected input) entries, and every S column for the
+        # rows that depend on a linear input.
+        is_sel = np.isin(f.jac_cols, self.sel)
+        self._jsel = np.nonzero(is_sel)[0]
+        self._jsel_k = np.searchsorted(self.sel, f.jac_cols[self._jsel])
+        self._lin_rows = np.unique(f.jac_rows[~is_sel]) if self.lin.size else np.zeros(0, np.int64)
+        self._hs = np.nonzero(np.isin(f.hess_rows, self.sel) & np.isin(f.hess_cols, self.sel))[0]
+        # Selected inputs that the Hessian couples with a linear one (others give structural zeros).
+        hr, hc = f.hess_rows, f.hess_cols
+        mixed = (np.isin(hr, self.sel) & np.isin(hc, self.lin)) | (np.isin(hc, self.sel) & np.isin(hr, self.lin))
+        self._sel_mixed = np.array(sorted(set(np.where(np.isin(hr[mixed], self.sel), hr[mixed], hc[mixed]))),
+                                   np.int64)
+        self._sm = np.searchsorted(self.sel, self._sel_mixed)
+
+    def z(self, x):
+        z = self.const.copy()
+        if self.sel.size:
+            z[:, self.sel] += x[self.selidx]
+        if self.lin.size:
+            z[:, self.lin] += self.A @ x[self.S]
+        return z
+
+    # -- Jacobian of the P * n_out rows (row-major in point, row) -------------------------------
+    def jac_pattern(self, row0):
+        f, P = self.f, self.P
+        rows = [row0 + np.arange(P)[:, None] * f.n_out + f.jac_rows[self._jsel][None, :]]
+        cols = [self.selidx[:, self._jsel_k]]
+        if self._lin_rows.size:
+            r = row0 + np.arange(P)[:, None, None] * f.n_out + self._lin_rows[None, :, None]
+            rows.append(np.broadcast_to(r, (P, len(self._lin_rows), len(self.S))))
+            cols.append(np.broadcast_to(self.S, (P, len(self._lin_rows), len(self.S))))
+        return (np.concatenate([np.ravel(r) for r in rows]), np.concatenate([np.ravel(c) for c in cols]))
+
+    def _dense_jac(self, jv):
+        f = self.f
+        J = np.zeros((self.P, f.n_out, f.n_in))
+        J[:, f.jac_rows, f.jac_cols] = jv
+        return J
+
+    def jac_values(self, jv):
+        parts = [jv[:, self._jsel].ravel()]
+        if self._lin_rows.size:
+            J = self._dense_jac(jv)[:, self._lin_rows][:, :, self.lin]
+            parts.append((J @ self.A).ravel())
+        return np.concatenate(parts)
+
+    def gradient(self, jv, w, n):
+        """sum_p w_p df/dx for a scalar family (objective term)."""
+        g = np.zeros(n)
+        f = self.f
+        if self._jsel.size:
+            np.add.at(g, self.selidx[:, self._jsel_k].ravel(), (jv[:, self._jsel] * w[:, None]).ravel())
+        if self.lin.size:
+            J = self._dense_jac(jv)[:, 0, self.lin] * w[:, None]
+            g[self.S] += np.einsum("pl,pls->s", J, self.A)
+        return g
+
+    # -- Hessian (lower triangle) ---------------------------------------------------------------
+    def hess_pattern(self):
+        f = self.f
+        rs, cs = self.selidx[:, np.searchsorted(self.sel, f.hess_rows[self._hs])], \
+            self.selidx[:, np.searchsorted(self.sel, f.hess_cols[self._hs])]
+        rows, cols = [np.maximum(rs, cs).ravel()], [np.minimum(rs, cs).ravel()]
+        if self.lin.size:
+            a, b = np.tril_indices(len(self.S))
+            rows.append(self.S[a])
+            cols.append(self.S[b])
+            if self._sm.size:
+                sr = np.broadcast_to(self.selidx[:, self._sm, None], (self.P, len(self._sm), len(self.S)))
+                sc = np.broadcast_to(self.S[None, None, :], sr.shape)
+                rows.append(np.maximum(sr, sc).ravel())
+                cols.append(np.minimum(sr, sc).ravel())
+        return np.concatenate(rows), np.concatenate(cols)
+
+    def hess_values(self, hv):
+        f = self.f
+        parts = [hv[:, self._hs].ravel()]
+        if self.lin.size:
+            H = np.zeros((self.P, f.n_in, f.n_in))
+            H[:, f.hess_rows, f.hess_cols] = hv
+            H[:, f.hess_cols, f.hess_rows] = hv
+            Hll = H[:, self.lin][:, :, self.lin]
+            T = Hll @ self.A  # (P, n_lin, |S|)
+            full = self.A.reshape(-1, len(self.S)).T @ T.reshape(-1, len(self.S))
+            a, b = np.tril_indices(len(self.S))
+            parts.append(full[a, b])
+            if self._sm.size:
+                Hsl = H[:, self._sel_mixed][:, :, self.lin] @ self.A  # (P, n_mixed, |S|)
+                parts.append(Hsl.ravel())
+        return np.concatenate(parts)
+
+
 class OcframeNLP(NLP):
     def __init__(self, model: pyo.ConcreteModel, hessian: bool = True):
         super().__init__()
@@ -71,18 +204,13 @@ class OcframeNLP(NLP):
         if len(objs) != 1:
             raise ValueError(f"the Pyomo model must have exactly one active objective, found {len(objs)}")
         self._objective = objs[0]
+        # Ipopt minimizes; a maximized objective is evaluated as -f.
         self._sense = 1.0 if self._objective.sense == pyo.minimize else -1.0
 
         self._vars = [v for v in model.component_data_objects(pyo.Var, active=True, sort=True)
                       if not v.fixed]
-        fixed = [v for v in model.component_data_objects(pyo.Var, active=True, sort=True) if v.fixed]
         self._col = {id(v): i for i, v in enumerate(self._vars)}
-        n = len(self._vars)
-        # Fixed variables sit after the free ones in the "full" vector that families gather from.
-        self._fixed_col = {id(v): n + i for i, v in enumerate(fixed)}
-        self._fixed_values = np.array([pyo.value(v) for v in fixed], float)
-        self._n = n
-
+        self._n = len(self._vars)
         self._build_constraints(model)
         self._build_objective()
         self._build_hessian()
@@ -90,37 +218,49 @@ class OcframeNLP(NLP):
         self._x = self.init_primals()
         self._y = np.zeros(self._m)
         self._obj_factor = 1.0
-        self._cache = {}
         self.eval_time = 0.0
 
     # ---- layout -------------------------------------------------------------------------------
-    def _full_index(self, var):
-        i = self._col.get(id(var))
-        return i if i is not None else self._fixed_col[id(var)]
+    def _resolve(self, obj):
+        """(columns, coefficients, constant) of a family input: a VarData or a linear expression."""
+        if isinstance(obj, pyo.Var) or getattr(obj, "is_variable_type", lambda: False)():
+            if obj.fixed:
+                return [], [], float(pyo.value(obj))
+            return [self._col[id(obj)]], [1.0], 0.0
+        repn = generate_standard_repn(obj.expr if hasattr(obj, "expr") else obj, compute_values=True)
+        if not repn.is_linear():
+            raise ValueError(f"family input {obj} is not linear in the model's variables")
+        cols, coefs, const = [], [], float(pyo.value(repn.constant))
+        for v, c in zip(repn.linear_vars, repn.linear_coefs):
+            if v.fixed:
+                const += float(c) * pyo.value(v)
+            else:
+                cols.append(self._col[id(v)])
+                coefs.append(float(c))
+        return cols, coefs, const
 
-    def _family_index(self, fd: FamilyData):
-        idx = np.array([[self._full_index(v) for v in row] for row in fd.inputs], np.int64)
-        return idx.reshape(len(fd.inputs), fd.family.n_in)
+    @staticmethod
+    def _family_intact(con, fd):
+        """A family is evaluated fast only while the Pyomo component is still what ocframe built."""
+        datas = list(con.values())
+        if len(datas) != len(fd.exprs) or not all(cd.active for cd in datas):
+            return False
+        return all(cd.expr is e for cd, e in zip(datas, fd.exprs))
 
     def _build_constraints(self, model):
-        self._families = []  # (FamilyData, idx (P, n_in), row0)
-        self._generic = []  # (row, expr, var cols) nonlinear constraints handled generically
+        self._families = []  # (FamilyData, _Inputs, row0)
+        self._generic = []  # (row, body, vars, cols): nonlinear rows handled generically
         lin_r, lin_c, lin_v, lin_const = [], [], [], {}
         lb, ub, names = [], [], []
         row = 0
-        seen = set()
         for con in model.component_objects(pyo.Constraint, active=True, sort=True):
             fd = getattr(con, "_ocframe_family", None)
-            if fd is not None:
-                idx = self._family_index(fd)
-                self._families.append((fd, idx, row))
-                for i in range(len(fd.inputs)):
-                    for r in range(fd.family.n_out):
-                        names.append(f"{con.name}[{i},{r}]")
+            if fd is not None and self._family_intact(con, fd):
+                self._families.append((fd, _Inputs(fd, self._resolve, self._n), row))
+                names.extend(cd.name for cd in con.values())
                 lb.append(fd.lower.ravel())
                 ub.append(fd.upper.ravel())
                 row += fd.lower.size
-                seen.add(id(con))
                 continue
             for cd in con.values():
                 if not cd.active:
@@ -140,7 +280,7 @@ class OcframeNLP(NLP):
                             lin_v.append(float(c))
                     lin_const[row] = const
                 else:
-                    vs = [v for v in identify_variables(body, include_fixed=False)]
+                    vs = list(identify_variables(body, include_fixed=False))
                     self._generic.append((row, body, vs, [self._col[id(v)] for v in vs]))
                 lb.append([lo])
                 ub.append([hi])
@@ -155,36 +295,30 @@ class OcframeNLP(NLP):
         for r, c in lin_const.items():
             self._lin_const[r] = c
 
-        # Jacobian pattern: linear part, then each family, then generic rows.
         lc = self._lin.tocoo()
         jr, jc = [lc.row], [lc.col]
         self._jac_lin_data = lc.data
-        self._fam_jac = []  # (mask of kept entries) per family
-        for fd, idx, row0 in self._families:
-            f = fd.family
-            P = idx.shape[0]
-            rows = row0 + np.arange(P)[:, None] * f.n_out + f.jac_rows[None, :]
-            cols = idx[:, f.jac_cols]
-            keep = cols < self._n
-            jr.append(rows[keep])
-            jc.append(cols[keep])
-            self._fam_jac.append(keep)
-        self._gen_jac = []
+        for fd, inp, row0 in self._families:
+            r, c = inp.jac_pattern(row0)
+            jr.append(r)
+            jc.append(c)
         for r, _, _, cols in self._generic:
             jr.append(np.full(len(cols), r))
             jc.append(np.asarray(cols, np.int64))
-        self._jac_rows = np.concatenate(jr).astype(np.int64) if jr else np.zeros(0, np.int64)
-        self._jac_cols = np.concatenate(jc).astype(np.int64) if jc else np.zeros(0, np.int64)
+        self._jac_rows = np.concatenate(jr).astype(np.int64)
+        self._jac_cols = np.concatenate(jc).astype(np.int64)
 
     def _build_objective(self):
         expr = self._objective.expr
-        self._obj_terms = []  # (coef, FamilyData, idx)
+        self._obj_terms = []  # (coef, FamilyData, _Inputs)
         self._obj_generic = None
         terms = getattr(self._objective, "_ocframe_terms", None)
-        if terms is not None and expr is getattr(self._objective, "_ocframe_expr", None):
+        intact = terms is not None and expr is getattr(self._objective, "_ocframe_expr", None) and all(
+            comp.expr is comp._ocframe_family.expr for _, comp in terms)
+        if intact:
             for coef, comp in terms:
                 fd = comp._ocframe_family
-                self._obj_terms.append((float(coef), fd, self._family_index(fd)))
+                self._obj_terms.append((float(coef), fd, _Inputs(fd, self._resolve, self._n)))
         else:
             vs = list(identify_variables(expr, include_fixed=False))
             self._obj_generic = (expr, vs, [self._col[id(v)] for v in vs])
@@ -193,24 +327,17 @@ class OcframeNLP(NLP):
         if not self._with_hessian:
             return
         hr, hc = [], []
-        self._hess_parts = []  # (kind, payload)
-        for fd, idx, _ in self._families:
-            if fd.family.hess_rows.size == 0:
-                continue
-            r, c = idx[:, fd.family.hess_rows], idx[:, fd.family.hess_cols]
-            keep = (r < self._n) & (c < self._n)
-            hr.append(np.maximum(r, c)[keep])
-            hc.append(np.minimum(r, c)[keep])
-        for _, fd, idx in self._obj_terms:
-            if fd.family.hess_rows.size == 0:
-                continue
-            r, c = idx[:, fd.family.hess_rows], idx[:, fd.family.hess_cols]
-            keep = (r < self._n) & (c < self._n)
-            hr.append(np.maximum(r, c)[keep])
-            hc.append(np.minimum(r, c)[keep])
+        for _, inp, _ in self._families:
+            r, c = inp.hess_pattern()
+            hr.append(r)
+            hc.append(c)
+        for _, _, inp in self._obj_terms:
+            r, c = inp.hess_pattern()
+            hr.append(r)
+            hc.append(c)
         # Generic rows: symbolic gradients once, so each Hessian costs one numeric pass per entry.
         self._gen_hess = []
-        generic = [(r, e, vs, cols) for r, e, vs, cols in self._generic]
+        generic = list(self._generic)
         if self._obj_generic is not None:
             e, vs, cols = self._obj_generic
             generic.append((None, e, vs, cols))
@@ -276,7 +403,6 @@ class OcframeNLP(NLP):
 
     def set_primals(self, primals):
         self._x = np.array(primals, float, copy=True)
-        self._cache.clear()
 
     def get_primals(self):
         return self._x.copy()
@@ -306,12 +432,6 @@ class OcframeNLP(NLP):
         pass
 
     # ---- evaluation ----------------------------------------------------------------------------
-    def _full(self):
-        return np.concatenate([self._x, self._fixed_values])
-
-    def _z(self, fd, idx):
-        return self._full()[idx]
-
     def _set_pyomo(self):
         for v, val in zip(self._vars, self._x):
             v.set_value(float(val), skip_validation=True)
@@ -321,10 +441,9 @@ class OcframeNLP(NLP):
         if self._obj_generic is not None:
             self._set_pyomo()
             return self._sense * float(pyo.value(self._obj_generic[0]))
-        full = self._full()
         total = 0.0
-        for coef, fd, idx in self._obj_terms:
-            total += coef * float(fd.weights @ fd.family.value(full[idx], fd.params)[:, 0])
+        for coef, fd, inp in self._obj_terms:
+            total += coef * float(fd.weights @ fd.family.value(inp.z(self._x), fd.params)[:, 0])
         return self._sense * total
 
     @_timed
@@ -336,13 +455,9 @@ class OcframeNLP(NLP):
             vals = differentiate(e, wrt_list=vs, mode=Modes.reverse_numeric)
             np.add.at(g, cols, vals)
         else:
-            full = self._full()
-            for coef, fd, idx in self._obj_terms:
-                f = fd.family
-                J = f.jacobian(full[idx], fd.params) * (coef * fd.weights)[:, None]
-                cols = idx[:, f.jac_cols]
-                keep = cols < self._n
-                np.add.at(g, cols[keep], J[keep])
+            for coef, fd, inp in self._obj_terms:
+                jv = fd.family.jacobian(inp.z(self._x), fd.params)
+                g += inp.gradient(jv, coef * fd.weights, self._n)
         g *= self._sense
         if out is not None:
             out[:] = g
@@ -352,9 +467,8 @@ class OcframeNLP(NLP):
     @_timed
     def evaluate_constraints(self, out=None):
         c = self._lin @ self._x + self._lin_const
-        full = self._full()
-        for fd, idx, row0 in self._families:
-            vals = fd.family.value(full[idx], fd.params)
+        for fd, inp, row0 in self._families:
+            vals = fd.family.value(inp.z(self._x), fd.params)
             c[row0:row0 + vals.size] = vals.ravel()
         if self._generic:
             self._set_pyomo()
@@ -365,20 +479,16 @@ class OcframeNLP(NLP):
             return out
         return c
 
-    def _jacobian_data(self):
+    @_timed
+    def evaluate_jacobian(self, out=None):
         parts = [self._jac_lin_data]
-        full = self._full()
-        for (fd, idx, _), keep in zip(self._families, self._fam_jac):
-            parts.append(fd.family.jacobian(full[idx], fd.params)[keep])
+        for fd, inp, _ in self._families:
+            parts.append(inp.jac_values(fd.family.jacobian(inp.z(self._x), fd.params)))
         if self._generic:
             self._set_pyomo()
             for r, body, vs, _ in self._generic:
                 parts.append(np.asarray(differentiate(body, wrt_list=vs, mode=Modes.reverse_numeric), float))
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    @_timed
-    def evaluate_jacobian(self, out=None):
-        data = self._jacobian_data()
+        data = np.concatenate(parts)
         if out is not None:
             out.data[:] = data
             return out
@@ -389,26 +499,15 @@ class OcframeNLP(NLP):
         if not self._with_hessian:
             raise NotImplementedError("limited-memory Hessian")
         parts = []
-        full = self._full()
         y = self._y
-        for fd, idx, row0 in self._families:
+        for fd, inp, row0 in self._families:
             f = fd.family
-            if f.hess_rows.size == 0:
-                continue
-            P = idx.shape[0]
-            lam = y[row0:row0 + P * f.n_out].reshape(P, f.n_out)
-            H = f.hessian(full[idx], lam, fd.params)
-            r, c = idx[:, f.hess_rows], idx[:, f.hess_cols]
-            parts.append(H[(r < self._n) & (c < self._n)])
+            lam = y[row0:row0 + inp.P * f.n_out].reshape(inp.P, f.n_out)
+            parts.append(inp.hess_values(f.hessian(inp.z(self._x), lam, fd.params)))
         sigma = self._obj_factor * self._sense
-        for coef, fd, idx in self._obj_terms:
-            f = fd.family
-            if f.hess_rows.size == 0:
-                continue
+        for coef, fd, inp in self._obj_terms:
             lam = (sigma * coef * fd.weights)[:, None]
-            H = f.hessian(full[idx], lam, fd.params)
-            r, c = idx[:, f.hess_rows], idx[:, f.hess_cols]
-            parts.append(H[(r < self._n) & (c < self._n)])
+            parts.append(inp.hess_values(fd.family.hessian(inp.z(self._x), lam, fd.params)))
         if self._gen_hess:
             self._set_pyomo()
             for r, ga, vb in self._gen_hess:

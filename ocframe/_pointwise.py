@@ -44,6 +44,10 @@ class FamilyData:
     weights: np.ndarray | None = None
     points: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     labels: tuple = ()
+    # What the Pyomo component held when ocframe built it; the fast NLP falls back to the generic
+    # path for a component a user has since edited (a row deactivated, a body replaced).
+    exprs: list = field(default_factory=list)
+    expr: object = None
 
 
 _UNARY = {
@@ -155,6 +159,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     block.add_component(name, con)
     data = FamilyData(name, fam, vars_at, par, lower=lo, upper=up, points=np.asarray(points),
                       labels=tuple(labels))
+    data.exprs = [cd.expr for cd in con.values()]
     con._ocframe_family = data
     return data
 
@@ -177,5 +182,6 @@ def add_integral_family(block, name, integrand, symbols, point_vars, params, par
     expr = pyo.Expression(expr=total)
     block.add_component(name, expr)
     data = FamilyData(name, fam, vars_at, par, weights=w, points=np.asarray(points))
+    data.expr = expr.expr
     expr._ocframe_family = data
     return data

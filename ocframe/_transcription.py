@@ -50,10 +50,12 @@ class Transcription:
         return out
 
 
-def add_pointwise_variables(m, n_points, n_dof, guess=None):
-    """q, qd, qdd, tau [p, j], the variables every parameterization exposes at its points."""
+def add_pointwise_variables(m, n_points, n_dof, names=("q", "qd", "qdd", "tau")):
+    """q, qd, qdd, tau [p, j]: what every parameterization exposes at its points, as variables
+    (a parameterization may instead define some as linear Pyomo Expressions of its own variables,
+    as the spline does for q, q', q'')."""
     P, J = range(n_points), range(n_dof)
-    for name in ("q", "qd", "qdd", "tau"):
+    for name in names:
         m.add_component(name, pyo.Var(P, J, initialize=0.0))
 
 

@@ -285,9 +285,6 @@ def test_deactivated_family_component_is_dropped():
     check_values(m, nlp, x)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="ocframe/_nlp.py _build_constraints (line ~113): a family "
-                   "constraint component is taken whole; a single deactivated ConstraintData of it is "
-                   "still evaluated and enforced")
 def test_deactivated_family_row_is_dropped():
     m = _model(("pendulum", "collocation", "knots"))
     m.dynamics[1, 0].deactivate()
@@ -296,8 +293,6 @@ def test_deactivated_family_row_is_dropped():
     check_values(m, nlp, _random_point(nlp, 12))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="ocframe/_nlp.py: the fast path evaluates the compiled family "
-                   "even after the user replaces a family row's body with ConstraintData.set_value")
 def test_edited_family_row_is_evaluated_as_written():
     m = _model(("pendulum", "collocation", "knots"))
     m.dynamics[1, 0].set_value(m.dynamics[1, 0].body + m.q[1, 0] ** 3 == 0)
@@ -305,9 +300,6 @@ def test_edited_family_row_is_evaluated_as_written():
     check_values(m, nlp, _random_point(nlp, 13))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="ocframe/_nlp.py _build_objective (line ~184): the guard checks "
-                   "only the Objective's own expression, so an edited cost-term Expression "
-                   "(m.cost.J_s.set_value) is ignored and the stale family is evaluated")
 def test_edited_cost_expression_is_evaluated_as_written():
     m = _model(("pendulum", "collocation", "knots"))
     m.cost.J_s.set_value(m.cost.J_s.expr + m.q[1, 0] ** 4)

@@ -113,7 +113,39 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     if not isinstance(problem, Problem):
         problem = load_problem(problem, overrides)
     built = build(problem, guess)
-    return solve_built(built, progress=progress)
+    sol = solve_built(built, progress=progress)
+    return _refine(problem, built, sol, progress)
+
+
+def _refine(problem, built, sol, progress):
+    """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
+    by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
+    solve again from the previous solution (at most ``refine`` rounds). Needs a parameterization
+    with the "refine" capability (an ``extra_times`` option) in a mode where path points are dense."""
+    rounds = int(problem.solver.get("refine", 0))
+    tol = float(problem.solver.get("refine_tol", 1e-6))
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    if rounds <= 0 or "refine" not in getattr(plugin, "capabilities", ()):
+        return sol
+    if problem.parameterization.options.get("mode", "knots") != "dense":
+        return sol
+    added = list(problem.parameterization.options.get("extra_times", []))
+    history = []
+    for k in range(rounds):
+        times = sorted({round(t, 12) for t in sol._violating_times(tol)} - {round(t, 12) for t in added})
+        history.append({"round": k, "max_relative_violation": max(
+            (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times)})
+        if not times or not sol.success:
+            break
+        added = sorted(added + times)
+        problem.parameterization.options["extra_times"] = added
+        built = build(problem, guess=sol)
+        new = solve_built(built, progress=progress)
+        new.wall_time_s += sol.wall_time_s
+        new.iterations += sol.iterations
+        sol = new
+    sol.extra["refinement"] = history
+    return sol
 
 
 def solve_built(built: Built, progress=None) -> "Solution":
@@ -121,6 +153,8 @@ def solve_built(built: Built, progress=None) -> "Solution":
 
     solver = dict(built.problem.solver)
     hessian = solver.pop("hessian", "exact")
+    solver.pop("refine", None)
+    solver.pop("refine_tol", None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{built.problem.path.name}: [solver] hessian: expected \"exact\" or "
                            f"\"limited-memory\", given {hessian!r}")
@@ -128,7 +162,7 @@ def solve_built(built: Built, progress=None) -> "Solution":
     ipopt_opts.update(solver.pop("ipopt", {}))
     if solver:
         raise OcframeError(f"{built.problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
-                           "the keys are hessian and ipopt")
+                           "the keys are hessian, ipopt, refine and refine_tol")
     if hessian == "limited-memory":
         ipopt_opts["hessian_approximation"] = "limited-memory"
     nlp = OcframeNLP(built.transcription.model, hessian=(hessian == "exact"))
@@ -213,7 +247,9 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
                 else:
                     sol.costs[k] = v
     sol.violations = violations
-    sol.violations.update(path_violations(built, traj))
+    found = path_violations(built, traj)
+    sol._violation_rows = found.pop("_rows")
+    sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
     sol.extra["model_path"] = str(model.path)
     for key, spec in built.problem.report.items():
@@ -244,7 +280,7 @@ def path_violations(built, traj) -> dict:
     ctx = built.ctx
     z = np.concatenate([traj["q"], traj["qd"], traj["qdd"], traj["tau"]], axis=1)
     syms = ctx.q + ctx.qd + ctx.qdd + ctx.tau
-    out = {}
+    out, worst_at = {}, []
     for name, (spec, contrib, fams) in built.contributions.items():
         for c in contrib.constraints:
             if c.at != "path":
@@ -258,10 +294,12 @@ def path_violations(built, traj) -> dict:
             scale = np.maximum(1.0, np.where(viol == np.maximum(lo - vals, 0), np.abs(np.nan_to_num(lo, posinf=0, neginf=0)),
                                              np.abs(np.nan_to_num(hi, posinf=0, neginf=0))))
             rel = viol / scale
+            worst_at.append(rel.max(axis=1))
             i = np.unravel_index(np.argmax(rel), rel.shape)
             label = c.labels[i[1]] if c.labels else str(i[1])
             out[f"{name}.{c.name}"] = {"absolute": float(viol.max()), "relative": float(rel.max()),
                                        "worst": label, "t": float(traj["t"][i[0]])}
+    out["_rows"] = (np.asarray(traj["t"]), np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"])))
     return out
 
 
@@ -307,6 +345,10 @@ class Solution:
     def __repr__(self):
         return (f"Solution(success={self.success}, status={self.status} {self.status_msg!r}, "
                 f"J={self.objective:.6g}, iterations={self.iterations}, wall_time={self.wall_time_s:.2f}s)")
+
+    def _violating_times(self, tol):
+        t, rel = self._violation_rows
+        return t[rel > tol].tolist()
 
     def grid(self, per_interval=SAMPLES_PER_INTERVAL):
         """Time grid with ``per_interval`` samples per subinterval between knots (knots included)."""

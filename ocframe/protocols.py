@@ -68,6 +68,9 @@ class Plugin:
     options: dict = field(default_factory=dict)
     build: Callable | None = None
     check: Callable | None = None
+    # What the plugin can do beyond its protocol, e.g. {"refine"}: a parameterization that takes
+    # an ``extra_times`` option of additional path-constraint points (dense-mode refinement).
+    capabilities: frozenset = frozenset()
 
 
 @dataclass

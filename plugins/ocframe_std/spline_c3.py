@@ -33,6 +33,14 @@ def build(ctx, opts):
         k = opts["dense_points"]
         s = np.arange(1, k + 1) / (k + 1)
         extra = (knots[:-1, None] + s[None, :] * (T / N)).ravel()
+    if opts["mode"] == "dense" and opts["extra_times"]:
+        more = np.asarray(opts["extra_times"], float)
+        if more.min() < 0 or more.max() > T:
+            raise ctx.error("extra_times", f"expected times in [0, {T}]")
+        # Skip times that are already points (knots, quadrature, dense points).
+        have = np.concatenate([knots, tq, extra])
+        more = more[np.min(np.abs(more[:, None] - have[None, :]), axis=1) > 1e-9 * T]
+        extra = np.concatenate([extra, more])
     times = np.concatenate([knots, tq, extra])
     kind = np.concatenate([np.zeros(len(knots), int), np.ones(len(tq), int), np.full(len(extra), 2)])
     order = np.argsort(times, kind="stable")
@@ -103,6 +111,9 @@ plugin = Plugin(
         "quadrature": Option(5, "Gauss-Legendre points per subinterval for the cost integrals", kind="int"),
         "dense_points": Option(4, "extra equally spaced constraint points per subinterval in 'dense' mode",
                                kind="int"),
+        "extra_times": Option([], "more constraint times in 'dense' mode (added by refinement)", unit="s",
+                              kind="floats"),
     },
     build=build,
+    capabilities=frozenset({"refine"}),
 )

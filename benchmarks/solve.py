@@ -1,0 +1,56 @@
+"""Solve-time benchmark: the free handstand of the spec, N = 20, spline-c3, knots mode.
+
+For alpha = 1 and alpha = 0.01, with the exact Hessian and with limited-memory (L-BFGS), prints
+Ipopt's status, iterations, wall time and the time spent in function evaluations. Each solve runs in
+a fresh subprocess after one warm-up solve has filled the code cache, so the figures are solver
+time, not SymPy derivation time.
+
+    python benchmarks/solve.py [--N 20]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEM = ROOT / "examples" / "handstand" / "free.toml"
+
+CHILD = """
+import json, sys
+from ocframe._solve import solve
+sol = solve(sys.argv[1], overrides={"alpha": float(sys.argv[2]), "N": int(sys.argv[3]), "hessian": sys.argv[4]})
+print(json.dumps({"status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
+                  "wall": sol.wall_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
+                  "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e")}))
+"""
+
+
+def run(alpha, N, hessian):
+    out = subprocess.run([sys.executable, "-c", CHILD, str(PROBLEM), str(alpha), str(N), hessian],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--N", type=int, default=20)
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
+    run(1.0, 2, "exact")  # fill the code cache
+    print(f"{'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} "
+          f"{'J':>8} {'J_s':>8} {'J_e':>8}")
+    for alpha in (1.0, 0.01):
+        for hessian in ("exact", "limited-memory"):
+            r = run(alpha, args.N, hessian)
+            status = "optimal" if r["success"] else r["status"][:10]
+            print(f"{alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} {r['wall']:>7.2f} "
+                  f"{r['eval']:>7.2f} {r['build']:>7.2f} {r['J']:>8.4g} {r['J_s']:>8.4g} {r['J_e']:>8.4g}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -48,6 +48,7 @@ class FamilyData:
     # path for a component a user has since edited (a row deactivated, a body replaced).
     exprs: list = field(default_factory=list)
     expr: object = None
+    qualified_name: str = ""
 
 
 _UNARY = {
@@ -160,6 +161,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     data = FamilyData(name, fam, vars_at, par, lower=lo, upper=up, points=np.asarray(points),
                       labels=tuple(labels))
     data.exprs = [cd.expr for cd in con.values()]
+    data.qualified_name = con.name  # "<block>.<name>", how results refer to the family
     con._ocframe_family = data
     return data
 

@@ -205,7 +205,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     multipliers = {}
     for fd, idx, row0 in nlp._families:
         P, m = len(fd.inputs), fd.family.n_out
-        multipliers[fd.name] = {"t": tr.times[fd.points].tolist(), "labels": list(fd.labels),
+        multipliers[fd.qualified_name or fd.name] = {"t": tr.times[fd.points].tolist(), "labels": list(fd.labels),
                                 "values": mult[row0:row0 + P * m].reshape(P, m).tolist()}
     sol = Solution(
         problem=built.problem.name,

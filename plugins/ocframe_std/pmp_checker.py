@@ -119,7 +119,8 @@ def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
     n = len(solution.joint_names)
     qd, tau = traj_pts["qd"], traj_pts["tau"]
     xi = np.zeros(n)
-    split = solution.multipliers.get("split")
+    split = solution.multipliers.get("split") or next(
+        (v for k, v in solution.multipliers.items() if k.endswith(".split")), None)
     if split is not None and len(split["t"]) == len(w):
         mu = np.asarray(split["values"], float)
         for j in range(n):

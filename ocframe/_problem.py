@@ -124,6 +124,9 @@ def _read(path: Path, chain=()) -> dict:
     if base_path in chain:
         raise OcframeError(f"{path.name}: extends: {base_path.name} extends itself (a cycle)")
     base = _read(base_path, chain + (base_path,))
+    if isinstance(base.get("model"), str) and not base["model"].startswith("$"):
+        # The inherited model path is relative to the file that wrote it.
+        base["model"] = str((base_path.parent / base["model"]).resolve())
     merged = dict(base)
     for key, value in data.items():
         if key == "parameters":

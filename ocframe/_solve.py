@@ -49,9 +49,19 @@ def _torque_limits(problem, model):
             n = model.n_dof
             lo = [lo] * n if not isinstance(lo, list) else lo
             hi = [hi] * n if not isinstance(hi, list) else hi
-            if len(lo) == n and len(hi) == n:
+            numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in lo + hi)
+            # Ill-typed values are left for the plugin's own option check to report.
+            if numbers and len(lo) == n and len(hi) == n:
                 return {j: (float(a), float(b)) for j, a, b in zip(model.joint_names, lo, hi)}
     return {}
+
+
+def _call(fn, ctx, options, where):
+    """A plugin's build, its errors prefixed with the problem file and table that named it."""
+    try:
+        return fn(ctx, options)
+    except OcframeError as exc:
+        raise OcframeError(f"{where}: {exc}") from None
 
 
 def build(problem: Problem, guess=None) -> Built:
@@ -66,19 +76,20 @@ def build(problem: Problem, guess=None) -> Built:
     spec = problem.parameterization
     plugin = _registry.load("parameterizations", spec.plugin)
     ctx.plugin = spec.plugin
-    tr = plugin.build(ctx, check_options(plugin, spec.options, spec.where))
+    tr = _call(plugin.build, ctx, check_options(plugin, spec.options, spec.where), spec.where)
     add_dynamics(ctx, tr)
     contributions = {}
     for k, cspec in enumerate(problem.constraints, start=1):
         cplug = _registry.load("constraints", cspec.plugin)
         ctx.plugin = cspec.plugin
-        contrib = cplug.build(ctx, check_options(cplug, cspec.options, cspec.where))
+        contrib = _call(cplug.build, ctx, check_options(cplug, cspec.options, cspec.where), cspec.where)
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
         fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where)
         contributions[name] = (cspec, contrib, fams)
     cost_plugin = _registry.load("costs", problem.cost.plugin)
     ctx.plugin = problem.cost.plugin
-    contrib = cost_plugin.build(ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where))
+    contrib = _call(cost_plugin.build, ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where),
+                    problem.cost.where)
     fams, terms = add_contribution(ctx, tr, "cost", contrib, problem.cost.where)
     contributions["cost"] = (problem.cost, contrib, fams)
     set_objective(tr, terms)

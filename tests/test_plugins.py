@@ -319,26 +319,12 @@ def test_cost_option_errors(tmp_path):
         solve(_swingup(tmp_path, '[cost]\nplugin = "mixed"\nalpha = 1.5\nweights = 1.0'))
 
 
-TORQUE_LIMITS_BUG = ("ocframe/_solve.py, _torque_limits(): reads the torque-bounds options before "
-                     "check_options and calls float() on them, so lower = \"low\" raises a bare ValueError "
-                     "instead of the option error; it should skip values that are not numbers (or read "
-                     "the checked options)")
-
-
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=TORQUE_LIMITS_BUG)
 def test_torque_bounds_string_value(tmp_path):
     path = _with_constraint(tmp_path, 'plugin = "torque-bounds"\nlower = "low"\nupper = 1.0')
     with pytest.raises(OcframeError, match=r"plugin 'torque-bounds', option 'lower': expected a number"):
         solve(path)
 
 
-WHERE_BUG = ("ocframe/_solve.py, build(): errors a plugin raises from build() (ctx.error) reach the "
-             "user without the problem file and table, although ocframe/protocols.py promises "
-             "'ocframe adds the problem file and key'; wrap each plugin.build(...) call in "
-             "try/except OcframeError as exc: raise OcframeError(f'{spec.where}: {exc}') from None")
-
-
-@pytest.mark.xfail(strict=True, reason=WHERE_BUG)
 def test_build_errors_name_the_problem_file(tmp_path):
     with pytest.raises(OcframeError, match=r"p\.toml: \[\[constraints\]\] #3 \(joint-range\): "
                                            r"plugin 'joint-range', option 'ranges': unknown joint 'knee'"):

@@ -61,15 +61,32 @@ def build(ctx, opts):
 
     m = pyo.ConcreteModel(name="spline-c3")
     K = N + 3
-    m.X = pyo.Var(range(n), range(K), initialize=0.0)
+    # Pyomo's variables span the paper's spline space in one of two bases (same functions, same
+    # optimum): "paper" -- X itself, whose every parameter moves the whole curve; "bspline" -- the
+    # N + 4 quartic B-spline coefficients per joint with one linear condition (the last piece is
+    # cubic), each moving at most 5 pieces, so the KKT matrix stays banded.
+    if opts["variables"] == "paper":
+        nb = K
+        basis = [_spline.basis(N, T, times, d) for d in range(3)]
+        to_x = np.eye(K)
+    else:
+        bs = _bspline(N, T)
+        nb = N + 4
+        basis = [bs.derivative(d)(times) if d else bs(times) for d in range(3)]
+        # X of coefficients: slopes and values at the ends and knots.
+        to_x = np.vstack([bs.derivative(1)(0.0), bs(knots), bs.derivative(1)(T)])
+    m.coef = pyo.Var(range(n), range(nb), initialize=0.0)
+    if opts["variables"] == "bspline":
+        d4 = bs.derivative(4)(T - 0.5 * T / N)  # 4th derivative on the last piece
+        m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
+            float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
     add_pointwise_variables(m, P, n)
-    B = [_spline.basis(N, T, times, d) for d in range(3)]
     for d, (name, var) in enumerate((("spline_q", m.q), ("spline_qd", m.qd), ("spline_qdd", m.qdd))):
-        Bd = B[d]
+        Bd = basis[d]
 
         def rule(_, p, j, Bd=Bd, var=var):
             nz = np.nonzero(np.abs(Bd[p]) > 1e-15)[0]
-            return var[p, j] == sum(float(Bd[p, k]) * m.X[j, k] for k in nz)
+            return var[p, j] == sum(float(Bd[p, k]) * m.coef[j, k] for k in nz)
 
         m.add_component(name, pyo.Constraint(range(P), range(n), rule=rule))
 
@@ -77,10 +94,14 @@ def build(ctx, opts):
     f = guess_trajectory(ctx)
     tg = np.linspace(0.0, T, 20 * N + 1)
     X0 = _spline.fit(N, T, tg, f(tg)[0])  # (K, n)
+    # Coefficients with to_x @ c = X0 (exact: both bases span the same space).
+    C0 = np.linalg.lstsq(np.vstack([to_x, d4[None, :]]) if opts["variables"] == "bspline" else to_x,
+                         np.vstack([X0, np.zeros((1, n))]) if opts["variables"] == "bspline" else X0,
+                         rcond=None)[0]
     for j in range(n):
-        for k in range(K):
-            m.X[j, k].set_value(float(X0[k, j]))
-    q, qd, qdd = (Bd @ X0 for Bd in B)
+        for k in range(nb):
+            m.coef[j, k].set_value(float(C0[k, j]))
+    q, qd, qdd = (Bd @ C0 for Bd in basis)
     tau = ctx.model.inverse_dynamics(q, qd, qdd)
     for p in range(P):
         for j in range(n):
@@ -89,16 +110,32 @@ def build(ctx, opts):
             m.qdd[p, j].set_value(float(qdd[p, j]))
             m.tau[p, j].set_value(float(tau[p, j]))
 
+    def parameters():
+        """The paper's X (N + 3, n) of the current solution."""
+        C = np.array([[pyo.value(m.coef[j, k]) for j in range(n)] for k in range(nb)])
+        return to_x @ C
+
     def sample(t):
         t = np.clip(np.asarray(t, float), 0.0, T)
-        X = np.array([[pyo.value(m.X[j, k]) for j in range(n)] for k in range(K)])
+        X = parameters()
         q, qd, qdd = (_spline.basis(N, T, t, d) @ X for d in range(3))
         return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd)}
 
     info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
             "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
-            "n_parameters": n * K, "n_points": P}
-    return Transcription(m, times, sets, weights, sample, knots, info)
+            "n_parameters": n * K, "variables": opts["variables"], "n_points": P}
+    tr = Transcription(m, times, sets, weights, sample, knots, info)
+    tr.parameters = parameters
+    return tr
+
+
+def _bspline(N, T):
+    """The N + 4 quartic B-splines on N equal pieces (C3 at the inner knots), as one vector BSpline."""
+    from scipy.interpolate import BSpline
+
+    k = _spline.knots(N, T)
+    t = np.concatenate([[0.0] * 4, k, [T] * 4])
+    return BSpline(t, np.eye(len(t) - 5), 4)
 
 
 plugin = Plugin(
@@ -113,6 +150,9 @@ plugin = Plugin(
                                kind="int"),
         "extra_times": Option([], "more constraint times in 'dense' mode (added by refinement)", unit="s",
                               kind="floats"),
+        "variables": Option("bspline", "basis of the optimization variables (same spline space): "
+                            "'bspline' (local, banded KKT) or 'paper' (X itself)", kind="str",
+                            choices=("bspline", "paper")),
     },
     build=build,
     capabilities=frozenset({"refine"}),

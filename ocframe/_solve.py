@@ -289,8 +289,9 @@ def path_violations(built, traj) -> dict:
     from ._codegen import compile_family
 
     ctx = built.ctx
-    z = np.concatenate([traj["q"], traj["qd"], traj["qdd"], traj["tau"]], axis=1)
-    syms = ctx.q + ctx.qd + ctx.qdd + ctx.tau
+    z = np.concatenate([traj["q"], traj["qd"], traj["qdd"], traj["tau"],
+                        traj.get("qddd", np.full_like(traj["q"], np.nan))], axis=1)
+    syms = ctx.q + ctx.qd + ctx.qdd + ctx.tau + ctx.qddd
     out, worst_at = {}, []
     for name, (spec, contrib, fams) in built.contributions.items():
         for c in contrib.constraints:

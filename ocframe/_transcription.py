@@ -43,7 +43,10 @@ class Transcription:
     def point_vars(self, ctx: Context, p: int) -> dict:
         m, n = self.model, len(ctx.q)
         out = {}
-        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.tau)):
+        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.tau),
+                          (ctx.qddd, m.component("qddd"))):
+            if var is None:
+                continue
             for j in range(n):
                 out[syms[j]] = var[p, j]
         out.update(self.aux.get(p, {}))
@@ -115,7 +118,8 @@ def _initialize(var, aux, pts, symbols, ctx, tr):
 
 
 def _all_symbols(ctx, tr):
-    return ctx.q + ctx.qd + ctx.qdd + ctx.tau
+    jerk = ctx.qddd if tr.model.component("qddd") is not None else ()
+    return ctx.q + ctx.qd + ctx.qdd + ctx.tau + jerk
 
 
 def _check_symbols(exprs, symbols, tr, ctx, pts, who):
@@ -127,7 +131,8 @@ def _check_symbols(exprs, symbols, tr, ctx, pts, who):
     unknown = free - set(symbols)
     if unknown:
         raise OcframeError(f"{who}: uses symbols {sorted(map(str, unknown))} that are not pointwise "
-                           "variables of the problem (q, qd, qdd, tau, t, or declared auxiliaries)")
+                           "variables of the problem (q, qd, qdd, tau, t, declared auxiliaries, and "
+                           "qddd with a parameterization that provides the jerk)")
     for p in pts:
         pv = tr.point_vars(ctx, int(p))
         missing = [s for s in free if s not in pv]

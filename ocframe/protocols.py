@@ -19,8 +19,8 @@ or an instance -- with these attributes:
     (JSON-serializable), run by ``ocframe check`` on a saved solution.
 
 Everything a cost or constraint says is written in the *pointwise* SymPy symbols of one time point,
-found on the :class:`Context`: ``ctx.q``, ``ctx.qd``, ``ctx.qdd``, ``ctx.tau`` (tuples, one per
-joint), ``ctx.t``, named points' kinematics ``ctx.point(name)``, and the root wrench
+found on the :class:`Context`: ``ctx.q``, ``ctx.qd``, ``ctx.qdd``, ``ctx.tau`` and ``ctx.qddd`` (the
+jerk d3q/dt3, for criteria such as minimum jerk; tuples, one per joint), ``ctx.t``, named points' kinematics ``ctx.point(name)``, and the root wrench
 ``ctx.root_wrench()``. ocframe places each expression at the time points the plugin asks for
 (``at``), compiles it once with exact derivatives, and evaluates it vectorized.
 
@@ -134,6 +134,7 @@ class Context:
         self.duration = float(duration)
         self.q, self.qd, self.qdd = tuple(model.q), tuple(model.qd), tuple(model.qdd)
         self.tau = tuple(sp.Symbol(f"tau_{j}") for j in model.joint_names)
+        self.qddd = tuple(sp.Symbol(f"qddd_{j}") for j in model.joint_names)
         self.t = sp.Symbol("t")
         self.plugin = plugin
         # {joint: (tau_min, tau_max)} from the problem's torque-bounds constraint, if any.

@@ -79,7 +79,7 @@ def _forget():
         del sys.modules[name]
     sys.meta_path[:] = [f for f in sys.meta_path if "ocframe_minjerk" not in type(f).__module__]
     sys.path[:] = [p for p in sys.path if Path(p) != EXAMPLE]
-    for key in [k for k in _registry._loaded if k[1] == "min-accel"]:
+    for key in [k for k in _registry._loaded if k[1] == "min-jerk"]:
         del _registry._loaded[key]
     importlib.invalidate_caches()
 
@@ -130,56 +130,58 @@ def _swingup(tmp_path, cost: str) -> Path:
 
 def test_tutorial_plugin_is_discovered(minjerk_installed):
     entries = _registry.available("costs")
-    assert "min-accel" in entries
-    entry = entries["min-accel"]
+    assert "min-jerk" in entries
+    entry = entries["min-jerk"]
     assert entry.distribution == DIST and entry.value == "ocframe_minjerk:plugin"
-    plugin = _registry.load("costs", "min-accel")
-    assert plugin.name == "min-accel" and set(plugin.options) == {"weights"}
+    plugin = _registry.load("costs", "min-jerk")
+    assert plugin.name == "min-jerk" and set(plugin.options) == {"weights"}
     # ... and by a fresh interpreter, the way `ocframe plugins` runs
     res = subprocess.run([sys.executable, "-m", "ocframe._cli", "plugins"], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
-    assert "min-accel" in res.stdout and f"ocframe_minjerk:plugin [{DIST}]" in res.stdout
+    assert "min-jerk" in res.stdout and f"ocframe_minjerk:plugin [{DIST}]" in res.stdout
 
 
 def test_tutorial_plugin_changes_the_optimum(minjerk_installed, tmp_path):
-    accel = solve(_swingup(tmp_path, '[cost]\nplugin = "min-accel"'))
-    effort = solve(DATA / "pendulum_swingup.toml")
-    assert accel.success and effort.success
-    # min 1/2 int q''^2 with q, q' fixed at both ends is the cubic: q'' = 6 D / T^2 (1 - 2 t / T),
-    # J_a = 6 D^2 / T^3; D = pi, T = 1.5 (exact in the spline, so to solver tolerance)
+    jerk = solve(_swingup(tmp_path, '[cost]\nplugin = "min-jerk"'), overrides={"N": 16})
+    effort = solve(DATA / "pendulum_swingup.toml", overrides={"N": 16})
+    assert jerk.success and effort.success
+    # min 1/2 int (d3q/dt3)^2 with q, q' fixed at both ends (q'' free, so the jerk is 0 there) is
+    # the quintic q = q0 + D (5/2 s^2 - 5/2 s^4 + s^5), s = t/T, with J_j = 60 D^2 / T^5; D = pi,
+    # T = 1.5. Quartic spline pieces approach it as N grows (N = 16: 1e-3 relative).
     D, T = math.pi, 1.5
-    assert accel.costs["J_a"] == pytest.approx(6 * D**2 / T**3, rel=1e-6)
-    assert accel.costs["peak_accel"] == pytest.approx(6 * D / T**2, rel=1e-6)  # the plugin's report
+    assert jerk.costs["J_j"] == pytest.approx(60 * D**2 / T**5, rel=2e-3)
     t = np.linspace(0.0, T, 301)
-    a, e = accel.trajectory(t), effort.trajectory(t)
-    np.testing.assert_allclose(a["qdd"][:, 0], 6 * D / T**2 * (1 - 2 * t / T), atol=1e-5)
-    assert np.abs(a["q"] - e["q"]).max() > 0.1  # the criterion moves the optimum ...
-    assert np.abs(a["tau"] - e["tau"]).max() > 1.0
+    j, e = jerk.trajectory(t), effort.trajectory(t)
+    s = t / T
+    np.testing.assert_allclose(j["q"][:, 0], -math.pi / 2 + D * (2.5 * s**2 - 2.5 * s**4 + s**5), atol=2e-3)
+    assert jerk.costs["peak_jerk"] == pytest.approx(np.abs(jerk.trajectory()["qddd"]).max(), rel=1e-6)
+    assert np.abs(j["q"] - e["q"]).max() > 0.1  # the criterion moves the optimum ...
+    assert np.abs(j["tau"] - e["tau"]).max() > 1.0
     # ... and each optimum is the better one for its own criterion
-    effort_of_accel = 0.5 * np.trapezoid(a["tau"][:, 0] ** 2, t)
-    assert effort_of_accel > effort.costs["J_s"] * 1.01
+    effort_of_jerk = 0.5 * np.trapezoid(j["tau"][:, 0] ** 2, t)
+    assert effort_of_jerk > effort.costs["J_s"] * 1.01
 
 
 def test_tutorial_plugin_option_errors(minjerk_installed, tmp_path):
-    with pytest.raises(OcframeError, match=r"plugin 'min-accel', option 'weights': expected a number or 1 numbers"):
-        solve(_swingup(tmp_path, '[cost]\nplugin = "min-accel"\nweights = [1.0, 2.0]'))
-    with pytest.raises(OcframeError, match=r"plugin 'min-accel' has no option 'weight'; its options are weights"):
-        solve(_swingup(tmp_path, '[cost]\nplugin = "min-accel"\nweight = 1.0'))
+    with pytest.raises(OcframeError, match=r"plugin 'min-jerk', option 'weights': expected a number or 1 numbers"):
+        solve(_swingup(tmp_path, '[cost]\nplugin = "min-jerk"\nweights = [1.0, 2.0]'))
+    with pytest.raises(OcframeError, match=r"plugin 'min-jerk' has no option 'weight'; its options are weights"):
+        solve(_swingup(tmp_path, '[cost]\nplugin = "min-jerk"\nweight = 1.0'))
 
 
 # ---- (b) registry errors --------------------------------------------------------------------------
 def test_unknown_name_lists_the_available_ones():
-    with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-jerk'; available: "
-                                          r"energetic, (min-accel, )?mixed, sthenic"):
-        _registry.load("costs", "min-jerk")
+    with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-snap'; available: "
+                                          r"energetic, (min-jerk, )?mixed, sthenic"):
+        _registry.load("costs", "min-snap")
     with pytest.raises(PluginError, match=r"unknown plugin group 'cost'; the groups are costs, constraints"):
         _registry.available("cost")
 
 
 def test_unknown_name_from_a_problem_file(tmp_path):
-    with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-jerk'; available: .*sthenic"):
-        solve(_swingup(tmp_path, '[cost]\nplugin = "min-jerk"'))
+    with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-snap'; available: .*sthenic"):
+        solve(_swingup(tmp_path, '[cost]\nplugin = "min-snap"'))
 
 
 def _fake_entry_points(monkeypatch, *eps):

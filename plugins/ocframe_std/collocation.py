@@ -43,13 +43,25 @@ def build(ctx, opts):
     weights[[0, P - 1]] = h / 6
     weights[1::2] = 2 * h / 3
     m = pyo.ConcreteModel(name="collocation")
-    add_pointwise_variables(m, P, n)
+    add_pointwise_variables(m, P, n, names=("q", "qd", "qdd", "tau", "qddd"))
     E, J = range(N), range(n)
     for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
         m.add_component(f"simpson_{name}", pyo.Constraint(E, J, rule=lambda _, k, j, x=x, dx=dx: (
             x[2 * k + 2, j] - x[2 * k, j] - h / 6 * (dx[2 * k, j] + 4 * dx[2 * k + 1, j] + dx[2 * k + 2, j]) == 0)))
         m.add_component(f"hermite_{name}", pyo.Constraint(E, J, rule=lambda _, k, j, x=x, dx=dx: (
             x[2 * k + 1, j] - (x[2 * k, j] + x[2 * k + 2, j]) / 2 - h / 8 * (dx[2 * k, j] - dx[2 * k + 2, j]) == 0)))
+    # Jerk: the slope of the quadratic q'' of each element (at an inner node, the mean of the two
+    # elements' slopes: q'' is only continuous there).
+    def jerk(_, p, j):
+        a = m.qdd
+        if p % 2:  # midpoint of element k
+            return m.qddd[p, j] == (a[p + 1, j] - a[p - 1, j]) / h
+        left = (a[p - 2, j] - 4 * a[p - 1, j] + 3 * a[p, j]) / h if p > 0 else None
+        right = (-3 * a[p, j] + 4 * a[p + 1, j] - a[p + 2, j]) / h if p < P - 1 else None
+        slopes = [x for x in (left, right) if x is not None]
+        return m.qddd[p, j] == sum(slopes) / len(slopes)
+
+    m.jerk = pyo.Constraint(range(P), J, rule=jerk)
     all_pts = np.arange(P)
     sets = {"knots": nodes, "quadrature": all_pts, "path": nodes if opts["mode"] == "knots" else all_pts,
             "initial": np.array([0]), "final": np.array([P - 1]), "all": all_pts, "dynamics": all_pts}

@@ -67,12 +67,12 @@ def build(ctx, opts):
     # cubic), each moving at most 5 pieces, so the KKT matrix stays banded.
     if opts["variables"] == "paper":
         nb = K
-        basis = [_spline.basis(N, T, times, d) for d in range(3)]
+        basis = [_spline.basis(N, T, times, d) for d in range(4)]
         to_x = np.eye(K)
     else:
         bs = _bspline(N, T)
         nb = N + 4
-        basis = [bs.derivative(d)(times) if d else bs(times) for d in range(3)]
+        basis = [bs.derivative(d)(times) if d else bs(times) for d in range(4)]
         # X of coefficients: slopes and values at the ends and knots.
         to_x = np.vstack([bs.derivative(1)(0.0), bs(knots), bs.derivative(1)(T)])
     m.coef = pyo.Var(range(n), range(nb), initialize=0.0)
@@ -80,8 +80,9 @@ def build(ctx, opts):
         d4 = bs.derivative(4)(T - 0.5 * T / N)  # 4th derivative on the last piece
         m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
             float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
-    add_pointwise_variables(m, P, n)
-    for d, (name, var) in enumerate((("spline_q", m.q), ("spline_qd", m.qd), ("spline_qdd", m.qdd))):
+    add_pointwise_variables(m, P, n, names=("q", "qd", "qdd", "tau", "qddd"))
+    for d, (name, var) in enumerate((("spline_q", m.q), ("spline_qd", m.qd), ("spline_qdd", m.qdd),
+                                     ("spline_qddd", m.qddd))):
         Bd = basis[d]
 
         def rule(_, p, j, Bd=Bd, var=var):
@@ -101,10 +102,11 @@ def build(ctx, opts):
     for j in range(n):
         for k in range(nb):
             m.coef[j, k].set_value(float(C0[k, j]))
-    q, qd, qdd = (Bd @ C0 for Bd in basis)
+    q, qd, qdd, qddd = (Bd @ C0 for Bd in basis)
     tau = ctx.model.inverse_dynamics(q, qd, qdd)
     for p in range(P):
         for j in range(n):
+            m.qddd[p, j].set_value(float(qddd[p, j]))
             m.q[p, j].set_value(float(q[p, j]))
             m.qd[p, j].set_value(float(qd[p, j]))
             m.qdd[p, j].set_value(float(qdd[p, j]))
@@ -118,8 +120,8 @@ def build(ctx, opts):
     def sample(t):
         t = np.clip(np.asarray(t, float), 0.0, T)
         X = parameters()
-        q, qd, qdd = (_spline.basis(N, T, t, d) @ X for d in range(3))
-        return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd)}
+        q, qd, qdd, qddd = (_spline.basis(N, T, t, d) @ X for d in range(4))
+        return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd), "qddd": qddd}
 
     info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
             "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,

@@ -1,0 +1,24 @@
+"""The handstand in dense mode: between the knots, where the paper reports infringements, ocframe
+holds the torque bounds and the unilateral contact to 1e-6 (relative to the bound, floor 1) on the
+grid of 50 points per subinterval. Long solves (refinement rounds included)."""
+from pathlib import Path
+
+import pytest
+
+from ocframe._solve import solve
+
+FREE = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "free.toml"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", [1.0, 0.01])
+def test_dense_mode_has_no_violation_between_knots(alpha):
+    sol = solve(FREE, overrides={"alpha": alpha, "N": 20, "mode": "dense"})
+    assert sol.success, sol.status_msg
+    fams = {k: v for k, v in sol.violations.items() if k.endswith((".tau", ".contact"))}
+    assert {k.split(".")[1] for k in fams} == {"tau", "contact"}
+    for name, v in fams.items():
+        assert v["relative"] <= 1e-6, (name, v)
+    # Every other path constraint too (joint ranges, ground clearance).
+    assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
+    assert sol.extra["refinement"][-1]["added_points"] == 0

@@ -21,7 +21,8 @@ from ._errors import OcframeError
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
-from ._transcription import Transcription, add_contribution, add_dynamics, set_objective
+from ._transcription import (Transcription, add_contribution, add_dynamics, drop_unused_jerk,
+                             set_objective)
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
@@ -93,6 +94,7 @@ def build(problem: Problem, guess=None) -> Built:
     fams, terms = add_contribution(ctx, tr, "cost", contrib, problem.cost.where)
     contributions["cost"] = (problem.cost, contrib, fams)
     set_objective(tr, terms)
+    drop_unused_jerk(tr)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
 
 
@@ -146,7 +148,8 @@ def _refine(problem, built, sol, progress):
         times = sorted({round(t, 12) for t in sol._violating_times(tol)} - {round(t, 12) for t in added})
         history.append({"round": k, "max_relative_violation": max(
             (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times)})
-        if not times or not sol.success:
+        # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
+        if not times or sol.status not in (0, 1):
             break
         added = sorted(added + times)
         problem.parameterization.options["extra_times"] = added

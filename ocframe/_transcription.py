@@ -39,6 +39,9 @@ class Transcription:
     knots: np.ndarray
     info: dict = field(default_factory=dict)
     aux: dict = field(default_factory=dict)  # point -> {symbol: VarData}
+    # Components that only define the jerk (``qddd`` and its linear equations), which ocframe
+    # drops when no cost or constraint uses the jerk, so that the NLP does not carry them.
+    jerk_components: tuple = ()
 
     def point_vars(self, ctx: Context, p: int) -> dict:
         m, n = self.model, len(ctx.q)
@@ -153,6 +156,22 @@ def add_contribution(ctx, tr, name, contrib: Contribution, who, expressions=True
     block = pyo.Block()
     tr.model.add_component(name, block)
     return _place(block, ctx, tr, contrib, who, expressions)
+
+
+def drop_unused_jerk(tr: Transcription):
+    m = tr.model
+    var = m.component("qddd")
+    if var is None:
+        return
+    jerk = {id(x) for x in var.values()}
+    used = any(id(v) in jerk
+               for comp in m.component_objects((pyo.Constraint, pyo.Expression), descend_into=True)
+               if getattr(comp, "_ocframe_family", None) is not None
+               for row in comp._ocframe_family.inputs for v in row)
+    if not used:
+        for name in tr.jerk_components:
+            m.del_component(name)
+        m.del_component("qddd")
 
 
 def set_objective(tr: Transcription, terms):

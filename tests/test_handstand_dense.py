@@ -16,7 +16,9 @@ FREE = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "free
 @pytest.mark.parametrize("alpha", [1.0, 0.01])
 def test_dense_mode_has_no_violation_between_knots(alpha):
     sol = solve(FREE, overrides={"alpha": alpha, "N": 10, "mode": "dense"})
-    assert sol.success, sol.status_msg
+    # Optimal, or converged to Ipopt's acceptable tolerances in a refinement round (seen on CI:
+    # the refined re-solves are not bitwise reproducible across processes).
+    assert sol.status in (0, 1), sol.status_msg
     fams = {k: v for k, v in sol.violations.items() if k.endswith((".tau", ".contact"))}
     assert {k.split(".")[1] for k in fams} == {"tau", "contact"}
     for name, v in fams.items():

@@ -91,7 +91,7 @@ def build(ctx, opts):
 
     info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],
             "n_points": P}
-    return Transcription(m, times, sets, weights, sample, times[nodes], info)
+    return Transcription(m, times, sets, weights, sample, times[nodes], info, jerk_components=("jerk",))
 
 
 plugin = Plugin(

@@ -126,7 +126,7 @@ def build(ctx, opts):
     info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
             "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
             "n_parameters": n * K, "variables": opts["variables"], "n_points": P}
-    tr = Transcription(m, times, sets, weights, sample, knots, info)
+    tr = Transcription(m, times, sets, weights, sample, knots, info, jerk_components=("spline_qddd",))
     tr.parameters = parameters
     return tr
 

@@ -111,13 +111,18 @@ def _spec(table, where, params) -> PluginSpec:
     return PluginSpec(table["plugin"], _resolve(opts, params, where), f"{where} ({table['plugin']})")
 
 
-def _read(path: Path, chain=()) -> dict:
+def read_toml(path: Path, kind: str = "problem") -> dict:
+    """A TOML file as a dict; a missing file or a syntax error is an OcframeError naming the file."""
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise OcframeError(f"problem file {path} does not exist") from None
+        raise OcframeError(f"{kind} file {path} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise OcframeError(f"{path}: not valid TOML: {exc}") from None
+        raise OcframeError(f"{Path(path).name}: not valid TOML: {exc}") from None
+
+
+def _read(path: Path, chain=()) -> dict:
+    data = read_toml(path)
     if "extends" not in data:
         return data
     base_path = (path.parent / data.pop("extends")).resolve()

@@ -38,11 +38,11 @@ import shutil
 import signal
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._errors import OcframeError
+from ._problem import read_toml
 
 _KEYS = {"problem", "name", "description", "grid", "continuation", "starts", "set"}
 
@@ -74,12 +74,7 @@ class Sweep:
 def load_sweep(path) -> Sweep:
     path = Path(path)
     where = path.name
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise OcframeError(f"sweep file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise OcframeError(f"{where}: not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep")
     unknown = sorted(set(data) - _KEYS)
     if unknown:
         raise OcframeError(f"{where}: unknown key {unknown[0]!r}; the keys are {', '.join(sorted(_KEYS))}")

@@ -127,7 +127,7 @@ def used_inputs(exprs, candidates) -> list:
 
 
 def add_constraint_family(block, name, exprs, symbols, point_vars, params, param_values,
-                          lower, upper, points, labels=(), expressions=True) -> FamilyData:
+                          lower, upper, points, labels=()) -> FamilyData:
     """Place the rows ``exprs`` at every point as ``block.<name>[p, row]`` with lower/upper bounds.
 
     symbols: the candidate input symbols; point_vars(p) -> {symbol: VarData} for the p-th point;
@@ -141,17 +141,16 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     up = np.broadcast_to(np.asarray(np.inf if upper is None else upper, float), (P, m)).copy()
     vars_at = [[point_vars(p)[s] for s in inputs] for p in points]
     par = np.asarray(param_values, float).reshape(P, len(params))
-    builder = _PyomoBuilder(rows, inputs, params) if expressions else None
+    builder = _PyomoBuilder(rows, inputs, params)
     bodies = {}
-    if builder is not None:
-        for i, p in enumerate(points):
-            for r, body in enumerate(builder.rows(vars_at[i], par[i])):
-                bodies[i, r] = body
+    for i, p in enumerate(points):
+        for r, body in enumerate(builder.rows(vars_at[i], par[i])):
+            bodies[i, r] = body
 
     def rule(_, i, r):
         lb = None if math.isinf(lo[i, r]) else float(lo[i, r])
         ub = None if math.isinf(up[i, r]) else float(up[i, r])
-        body = bodies.get((i, r), 0.0)
+        body = bodies[i, r]
         if lb is not None and ub is not None and lb == ub:
             return body == lb
         return (lb, body, ub)
@@ -167,7 +166,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
 
 
 def add_integral_family(block, name, integrand, symbols, point_vars, params, param_values,
-                        weights, points, expressions=True) -> FamilyData:
+                        weights, points) -> FamilyData:
     """``block.<name>`` = sum_p weights[p] * integrand(z_p): a Pyomo Expression of a cost term."""
     rows = _as_rows(integrand)
     inputs = used_inputs(rows, symbols)
@@ -177,10 +176,9 @@ def add_integral_family(block, name, integrand, symbols, point_vars, params, par
     par = np.asarray(param_values, float).reshape(P, len(params))
     w = np.asarray(weights, float)
     total = 0.0
-    if expressions:
-        builder = _PyomoBuilder(rows, inputs, params)
-        for i in range(P):
-            total = total + float(w[i]) * builder.rows(vars_at[i], par[i])[0]
+    builder = _PyomoBuilder(rows, inputs, params)
+    for i in range(P):
+        total = total + float(w[i]) * builder.rows(vars_at[i], par[i])[0]
     expr = pyo.Expression(expr=total)
     block.add_component(name, expr)
     data = FamilyData(name, fam, vars_at, par, weights=w, points=np.asarray(points))

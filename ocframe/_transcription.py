@@ -75,7 +75,7 @@ def _params(tr, pts):
     return tr.times[pts][:, None]
 
 
-def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str, expressions=True):
+def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str):
     symbols = _all_symbols(ctx, tr)
     for aux in contrib.auxiliaries:
         pts = _points(tr, aux.at, who)
@@ -92,13 +92,13 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
             block, c.name, c.exprs, symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
-            _params(tr, pts), c.lower, c.upper, pts, labels=c.labels, expressions=expressions))
+            _params(tr, pts), c.lower, c.upper, pts, labels=c.labels))
     terms = []
     for term in contrib.terms:
         pts = _points(tr, "quadrature", who)
         _check_symbols([term.integrand], symbols, tr, ctx, pts, f"{who}, term {term.name!r}")
         add_integral_family(block, term.name, term.integrand, symbols, lambda p: tr.point_vars(ctx, p),
-                            (ctx.t,), _params(tr, pts), tr.weights[pts], pts, expressions=expressions)
+                            (ctx.t,), _params(tr, pts), tr.weights[pts], pts)
         terms.append((term.coefficient, block.component(term.name)))
     return fams, terms
 
@@ -144,18 +144,18 @@ def _check_symbols(exprs, symbols, tr, ctx, pts, who):
                                f"point t = {tr.times[p]:g}; declare them 'at' the same points")
 
 
-def add_dynamics(ctx: Context, tr: Transcription, expressions=True):
+def add_dynamics(ctx: Context, tr: Transcription):
     residual = ctx.model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
     pts = np.asarray(tr.sets["dynamics"], int)
     return add_constraint_family(
         tr.model, "dynamics", residual, _all_symbols(ctx, tr), lambda p: tr.point_vars(ctx, p),
-        (ctx.t,), _params(tr, pts), 0.0, 0.0, pts, labels=ctx.joint_names, expressions=expressions)
+        (ctx.t,), _params(tr, pts), 0.0, 0.0, pts, labels=ctx.joint_names)
 
 
-def add_contribution(ctx, tr, name, contrib: Contribution, who, expressions=True):
+def add_contribution(ctx, tr, name, contrib: Contribution, who):
     block = pyo.Block()
     tr.model.add_component(name, block)
-    return _place(block, ctx, tr, contrib, who, expressions)
+    return _place(block, ctx, tr, contrib, who)
 
 
 def drop_unused_jerk(tr: Transcription):

@@ -41,22 +41,6 @@ class Built:
     build_time: float
 
 
-def _torque_limits(problem, model):
-    for spec in problem.constraints:
-        if spec.plugin == "torque-bounds":
-            lo, hi = spec.options.get("lower"), spec.options.get("upper")
-            if lo is None or hi is None:
-                continue
-            n = model.n_dof
-            lo = [lo] * n if not isinstance(lo, list) else lo
-            hi = [hi] * n if not isinstance(hi, list) else hi
-            numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in lo + hi)
-            # Ill-typed values are left for the plugin's own option check to report.
-            if numbers and len(lo) == n and len(hi) == n:
-                return {j: (float(a), float(b)) for j, a, b in zip(model.joint_names, lo, hi)}
-    return {}
-
-
 def _call(fn, ctx, options, where):
     """A plugin's build, its errors prefixed with the problem file and table that named it."""
     try:
@@ -69,8 +53,7 @@ def build(problem: Problem, guess=None) -> Built:
     """The Pyomo model of a problem (see ocframe._transcription for its layout)."""
     t0 = time.perf_counter()
     model = load_model(problem.model_path)
-    ctx = Context(model, problem.duration, torque_limits=_torque_limits(problem, model),
-                  parameters=problem.parameters)
+    ctx = Context(model, problem.duration, parameters=problem.parameters)
     ctx.guess = guess if guess is not None else problem.guess
     ctx.problem_dir = problem.path.parent
 

@@ -137,7 +137,8 @@ class Context:
         self.qddd = tuple(sp.Symbol(f"qddd_{j}") for j in model.joint_names)
         self.t = sp.Symbol("t")
         self.plugin = plugin
-        # {joint: (tau_min, tau_max)} from the problem's torque-bounds constraint, if any.
+        # {joint: (tau_min, tau_max)}, set by the torque-bounds constraint when it is built (the
+        # constraints are built before the cost), empty if the problem has none.
         self.torque_limits = dict(torque_limits or {})
         self.parameters = dict(parameters or {})
         self._n_aux = 0

@@ -22,6 +22,10 @@ def build_torque(ctx, opts):
     for j, a, b in zip(ctx.joint_names, lo, hi):
         if a > b:
             raise ctx.error("lower", f"joint {j}: lower bound {a} above upper bound {b}")
+    # Publish the actuator limits for the plugins built after the constraints (the cost: the
+    # sthenic criterion's normalized weights); the first finite torque-bounds table wins.
+    if not ctx.torque_limits and all(math.isfinite(v) for v in lo + hi):
+        ctx.torque_limits = {j: (a, b) for j, a, b in zip(ctx.joint_names, lo, hi)}
     return Contribution(constraints=[PointwiseConstraint("tau", list(ctx.tau), lo, hi, at=opts["at"],
                                                          labels=ctx.joint_names)])
 

@@ -134,6 +134,18 @@ def sign_form(alpha, a, b) -> tuple[np.ndarray, np.ndarray]:
     return _interval(alpha, np.zeros_like(alpha), a, b)
 
 
+def _nonnegative(name, fn, x, fix, what=""):
+    """x as a float array, or an error naming the function and argument if any entry is < 0 or
+    not finite."""
+    x = _as_float(name, fn, x)
+    bad = ~(x >= 0) | ~np.isfinite(x)
+    if np.any(bad):
+        raise OcframeError(
+            f"{fn}: argument '{name}'{what} must be finite and >= 0, got {name}={_first_bad(x, bad)!r}.{fix}"
+        )
+    return x
+
+
 def elementary_max(alpha, beta, a, b) -> tuple[np.ndarray, np.ndarray]:
     """Set of maximizers (lo, hi) of α u - β|u| over [a, b], problem (17).
 
@@ -142,14 +154,8 @@ def elementary_max(alpha, beta, a, b) -> tuple[np.ndarray, np.ndarray]:
     without dividing (see the module docstring), so β = 0 needs no special casing.
     """
     alpha = _as_float("alpha", "elementary_max", alpha)
-    beta = _as_float("beta", "elementary_max", beta)
-    bad = ~(beta >= 0) | ~np.isfinite(beta)
-    if np.any(bad):
-        raise OcframeError(
-            f"elementary_max: argument 'beta' must be finite and >= 0, got "
-            f"beta={_first_bad(beta, bad)!r}. Fix: beta is xi*|qdot| (a weight times a speed), "
-            "so it cannot be negative."
-        )
+    beta = _nonnegative("beta", "elementary_max", beta,
+                        " Fix: beta is xi*|qdot| (a weight times a speed), so it cannot be negative.")
     a, b = _check_bounds("elementary_max", a, b)
     return _interval(alpha, beta, a, b)
 
@@ -165,13 +171,7 @@ def optimal_torque(y, qd, xi, tau_min, tau_max) -> tuple[np.ndarray, np.ndarray]
     """
     y = _as_float("y", "optimal_torque", y)
     qd = _as_float("qd", "optimal_torque", qd)
-    xi = _as_float("xi", "optimal_torque", xi)
-    bad = ~(xi >= 0) | ~np.isfinite(xi)
-    if np.any(bad):
-        raise OcframeError(
-            f"optimal_torque: argument 'xi' (energetic weight) must be finite and >= 0, got "
-            f"xi={_first_bad(xi, bad)!r}."
-        )
+    xi = _nonnegative("xi", "optimal_torque", xi, "", what=" (energetic weight)")
     if np.any(~np.isfinite(qd)):
         raise OcframeError(
             f"optimal_torque: argument 'qd' must be finite, got "

@@ -67,9 +67,10 @@ class _Inputs:
 
     Each input k is either a *selection* (at every point one free variable, coefficient 1: the
     pointwise q, tau, slacks of a collocation model) or *linear* (a linear Pyomo expression of
-    variables: the spline's q(t_p) = B(t_p) X). Linear inputs are held as a dense map
-    A (P, n_lin, |S|) onto the sorted union S of their columns, so the chain rule is two batched
-    matrix products; selections are plain gathers. z_p = const_p + (selection, A_p x_S).
+    variables: the spline's q(t_p) = B(t_p) c). Linear inputs are held per point as a dense map
+    A_p (n_lin, L) onto that point's own columns S_p (L of them, padded), so a local basis (the
+    B-splines) keeps every row and Hessian block local; the chain rule is batched products and
+    only structurally nonzero entries enter the patterns. z_p = const_p + (selection, A_p x[S_p]).
     """
 
     def __init__(self, fd: FamilyData, resolve, n: int):
@@ -82,8 +83,7 @@ class _Inputs:
                       for p in range(P))]
         while True:  # a selected variable that a linear input also uses is itself handled as linear
             lin = [k for k in range(nin) if k not in sel]
-            cols = sorted({c for p in range(P) for k in lin for c in terms[p][k][0]})
-            shared = set(cols)
+            shared = {c for p in range(P) for k in lin for c in terms[p][k][0]}
             demote = [k for k in sel if any(terms[p][k][0][0] in shared for p in range(P))]
             if not demote:
                 break
@@ -92,37 +92,51 @@ class _Inputs:
         self.lin = np.array(lin, np.int64)
         self.selidx = np.array([[terms[p][k][0][0] for k in self.sel] for p in range(P)],
                                np.int64).reshape(P, len(self.sel))
-        self.S = np.array(cols, np.int64)
-        where = {c: i for i, c in enumerate(cols)}
-        self.A = np.zeros((P, len(self.lin), len(cols)))
-        for p in range(P):
+        per_point = [sorted({c for k in lin for c in terms[p][k][0]}) for p in range(P)]
+        L = max((len(c) for c in per_point), default=0)
+        self.Sp = np.zeros((P, L), np.int64)
+        self.A = np.zeros((P, len(self.lin), L))
+        for p, cols in enumerate(per_point):
+            if cols:  # padding repeats the last column with zero coefficients
+                self.Sp[p] = cols + [cols[-1]] * (L - len(cols))
+            where = {c: i for i, c in enumerate(cols)}
             for a, k in enumerate(self.lin):
                 cs, vs, c0 = terms[p][k]
                 for c, v in zip(cs, vs):
                     self.A[p, a, where[c]] += v
                 self.const[p, k] = c0
-        f = fd.family
-        self.f = f
-        # Jacobian pattern: structural (row, selected input) entries, and every S column for the
-        # rows that depend on a linear input.
+        f = self.f = fd.family
+        anz = (self.A != 0).astype(float)  # (P, n_lin, L)
+        # Structural patterns of f (which output depends on which input; Hessian couplings).
+        jpat = np.zeros((f.n_out, nin))
+        jpat[f.jac_rows, f.jac_cols] = 1.0
+        hpat = np.zeros((nin, nin))
+        hpat[f.hess_rows, f.hess_cols] = hpat[f.hess_cols, f.hess_rows] = 1.0
         is_sel = np.isin(f.jac_cols, self.sel)
         self._jsel = np.nonzero(is_sel)[0]
         self._jsel_k = np.searchsorted(self.sel, f.jac_cols[self._jsel])
         self._lin_rows = np.unique(f.jac_rows[~is_sel]) if self.lin.size else np.zeros(0, np.int64)
+        # Jacobian of the linear part: entry (p, row, l) is structural if the row depends on an
+        # input that uses column S_p[l].
+        self._jmask = (jpat[self._lin_rows][:, self.lin] @ anz) > 0  # (P, n_lin_rows, L)
         self._hs = np.nonzero(np.isin(f.hess_rows, self.sel) & np.isin(f.hess_cols, self.sel))[0]
-        # Selected inputs that the Hessian couples with a linear one (others give structural zeros).
+        tril = np.tril(np.ones((L, L), bool))
+        self._hmask = (np.einsum("pka,kl,plb->pab", anz, hpat[np.ix_(self.lin, self.lin)], anz) > 0) \
+            & tril[None] if self.lin.size else np.zeros((P, 0, 0), bool)
+        # Selected inputs that the Hessian couples with a linear one.
         hr, hc = f.hess_rows, f.hess_cols
         mixed = (np.isin(hr, self.sel) & np.isin(hc, self.lin)) | (np.isin(hc, self.sel) & np.isin(hr, self.lin))
         self._sel_mixed = np.array(sorted(set(np.where(np.isin(hr[mixed], self.sel), hr[mixed], hc[mixed]))),
                                    np.int64)
         self._sm = np.searchsorted(self.sel, self._sel_mixed)
+        self._smask = (hpat[np.ix_(self._sel_mixed, self.lin)] @ anz) > 0 if self._sm.size else None
 
     def z(self, x):
         z = self.const.copy()
         if self.sel.size:
             z[:, self.sel] += x[self.selidx]
         if self.lin.size:
-            z[:, self.lin] += self.A @ x[self.S]
+            z[:, self.lin] += np.einsum("pkl,pl->pk", self.A, x[self.Sp])
         return z
 
     # -- Jacobian of the P * n_out rows (row-major in point, row) -------------------------------
@@ -132,8 +146,9 @@ class _Inputs:
         cols = [self.selidx[:, self._jsel_k]]
         if self._lin_rows.size:
             r = row0 + np.arange(P)[:, None, None] * f.n_out + self._lin_rows[None, :, None]
-            rows.append(np.broadcast_to(r, (P, len(self._lin_rows), len(self.S))))
-            cols.append(np.broadcast_to(self.S, (P, len(self._lin_rows), len(self.S))))
+            c = np.broadcast_to(self.Sp[:, None, :], self._jmask.shape)
+            rows.append(np.broadcast_to(r, self._jmask.shape)[self._jmask])
+            cols.append(c[self._jmask])
         return (np.concatenate([np.ravel(r) for r in rows]), np.concatenate([np.ravel(c) for c in cols]))
 
     def _dense_jac(self, jv):
@@ -146,18 +161,17 @@ class _Inputs:
         parts = [jv[:, self._jsel].ravel()]
         if self._lin_rows.size:
             J = self._dense_jac(jv)[:, self._lin_rows][:, :, self.lin]
-            parts.append((J @ self.A).ravel())
+            parts.append((J @ self.A)[self._jmask])
         return np.concatenate(parts)
 
     def gradient(self, jv, w, n):
         """sum_p w_p df/dx for a scalar family (objective term)."""
         g = np.zeros(n)
-        f = self.f
         if self._jsel.size:
             np.add.at(g, self.selidx[:, self._jsel_k].ravel(), (jv[:, self._jsel] * w[:, None]).ravel())
         if self.lin.size:
             J = self._dense_jac(jv)[:, 0, self.lin] * w[:, None]
-            g[self.S] += np.einsum("pl,pls->s", J, self.A)
+            np.add.at(g, self.Sp.ravel(), np.einsum("pk,pkl->pl", J, self.A).ravel())
         return g
 
     # -- Hessian (lower triangle) ---------------------------------------------------------------
@@ -167,14 +181,16 @@ class _Inputs:
             self.selidx[:, np.searchsorted(self.sel, f.hess_cols[self._hs])]
         rows, cols = [np.maximum(rs, cs).ravel()], [np.minimum(rs, cs).ravel()]
         if self.lin.size:
-            a, b = np.tril_indices(len(self.S))
-            rows.append(self.S[a])
-            cols.append(self.S[b])
+            P, L = self.Sp.shape
+            ra = np.broadcast_to(self.Sp[:, :, None], (P, L, L))[self._hmask]
+            cb = np.broadcast_to(self.Sp[:, None, :], (P, L, L))[self._hmask]
+            rows.append(np.maximum(ra, cb))
+            cols.append(np.minimum(ra, cb))
             if self._sm.size:
-                sr = np.broadcast_to(self.selidx[:, self._sm, None], (self.P, len(self._sm), len(self.S)))
-                sc = np.broadcast_to(self.S[None, None, :], sr.shape)
-                rows.append(np.maximum(sr, sc).ravel())
-                cols.append(np.minimum(sr, sc).ravel())
+                sr = np.broadcast_to(self.selidx[:, self._sm, None], self._smask.shape)[self._smask]
+                sc = np.broadcast_to(self.Sp[:, None, :], self._smask.shape)[self._smask]
+                rows.append(np.maximum(sr, sc))
+                cols.append(np.minimum(sr, sc))
         return np.concatenate(rows), np.concatenate(cols)
 
     def hess_values(self, hv):
@@ -185,13 +201,11 @@ class _Inputs:
             H[:, f.hess_rows, f.hess_cols] = hv
             H[:, f.hess_cols, f.hess_rows] = hv
             Hll = H[:, self.lin][:, :, self.lin]
-            T = Hll @ self.A  # (P, n_lin, |S|)
-            full = self.A.reshape(-1, len(self.S)).T @ T.reshape(-1, len(self.S))
-            a, b = np.tril_indices(len(self.S))
-            parts.append(full[a, b])
+            full = np.einsum("pka,pkl,plb->pab", self.A, Hll, self.A, optimize=True)
+            parts.append(full[self._hmask])
             if self._sm.size:
-                Hsl = H[:, self._sel_mixed][:, :, self.lin] @ self.A  # (P, n_mixed, |S|)
-                parts.append(Hsl.ravel())
+                Hsl = H[:, self._sel_mixed][:, :, self.lin] @ self.A  # (P, n_mixed, L)
+                parts.append(Hsl[self._smask])
         return np.concatenate(parts)
 
 
@@ -419,14 +433,61 @@ class OcframeNLP(NLP):
     def get_obj_factor(self):
         return self._obj_factor
 
-    def get_obj_scaling(self):
-        return None
+    # ---- scaling -------------------------------------------------------------------------------
+    # Variables: Pyomo's ``scaling_factor`` suffixes (ocframe sets them for the pointwise torques and
+    # auxiliaries: see ocframe._transcription.set_scaling). Constraints and objective: a suffix value
+    # where given, else Ipopt's own gradient-based rule (largest scaled gradient entry at most
+    # MAX_GRADIENT at the starting point) computed here, because user scaling replaces Ipopt's.
+    MAX_GRADIENT = 100.0
+
+    def _suffix_values(self, datas, default):
+        suffixes = [s for s in self._model.component_data_objects(pyo.Suffix, descend_into=True)
+                    if s.local_name == "scaling_factor"]
+        out = np.full(len(datas), np.nan)
+        for s in suffixes:
+            for i, d in enumerate(datas):
+                v = s.get(d)
+                if v is not None:
+                    out[i] = float(v)
+        return out if default is None else np.where(np.isnan(out), default, out)
+
+    def has_scaling(self):
+        return any(s.local_name == "scaling_factor"
+                   for s in self._model.component_data_objects(pyo.Suffix, descend_into=True))
 
     def get_primals_scaling(self):
-        return None
+        if not self.has_scaling():
+            return None
+        return self._suffix_values(self._vars, 1.0)
+
+    def _gradient_rule(self, grad_max):
+        return np.minimum(1.0, self.MAX_GRADIENT / np.maximum(grad_max, 1e-300))
 
     def get_constraints_scaling(self):
-        return None
+        if not self.has_scaling():
+            return None
+        sx = self.get_primals_scaling()
+        keep = (self._x.copy(), self._y.copy())
+        self.set_primals(self.init_primals())
+        J = self.evaluate_jacobian().tocsr() @ sps.diags(1.0 / sx)
+        self._x, self._y = keep
+        rows = np.zeros(self._m)
+        np.maximum.at(rows, *(lambda c: (c.row, np.abs(c.data)))(J.tocoo()))
+        cons = [c for c in self._model.component_data_objects(pyo.Constraint, active=True, sort=True)]
+        given = self._suffix_values(cons, None) if len(cons) == self._m else np.full(self._m, np.nan)
+        return np.where(np.isnan(given), self._gradient_rule(rows), given)
+
+    def get_obj_scaling(self):
+        if not self.has_scaling():
+            return None
+        given = self._suffix_values([self._objective], None)[0]
+        if not np.isnan(given):
+            return float(given)
+        keep = self._x.copy()
+        self.set_primals(self.init_primals())
+        g = self.evaluate_grad_objective() / self.get_primals_scaling()
+        self._x = keep
+        return float(self._gradient_rule(np.abs(g).max(initial=0.0)))
 
     def report_solver_status(self, status_code, status_message):
         pass

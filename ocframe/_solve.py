@@ -22,7 +22,7 @@ from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
 from ._transcription import (Transcription, add_contribution, add_dynamics, drop_unused_jerk,
-                             set_objective)
+                             set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
@@ -78,6 +78,7 @@ def build(problem: Problem, guess=None) -> Built:
     contributions["cost"] = (problem.cost, contrib, fams)
     set_objective(tr, terms)
     drop_unused_jerk(tr)
+    set_scaling(tr, ctx)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
 
 
@@ -173,6 +174,9 @@ def solve_built(built: Built, progress=None) -> "Solution":
         return not stop.hit
 
     cy = CyIpoptNLP(nlp, intermediate_callback=callback)
+    if nlp.has_scaling() and "nlp_scaling_method" not in ipopt_opts:
+        cy.set_problem_scaling(nlp.get_obj_scaling(), nlp.get_primals_scaling(), nlp.get_constraints_scaling())
+        ipopt_opts["nlp_scaling_method"] = "user-scaling"
     for key, value in ipopt_opts.items():
         try:
             cy.add_option(key, value)

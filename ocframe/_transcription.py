@@ -1,15 +1,17 @@
 """From a problem to one Pyomo model: the parameterization's time points, then every plugin's rows.
 
 A parameterization plugin returns a :class:`Transcription`: a ``pyomo.environ.ConcreteModel``
-holding, at each of its P time points p, variables ``q[p, j]``, ``qd[p, j]``, ``qdd[p, j]`` and
-``tau[p, j]`` (linked to its own parameters by linear constraints it adds: the spline's coefficient
-map, or the collocation equations), plus named sets of points where things are imposed. This module
+holding, at each of its P time points p, ``q[p, j]``, ``qd[p, j]``, ``qdd[p, j]`` and ``tau[p, j]``
+-- variables linked to its own parameters by linear constraints (the collocation equations) or
+linear Expressions of them (the spline's q, q', q'') -- plus named sets of points where things are
+imposed. This module
 then adds, in this order and always under the same component names:
 
 * ``dynamics[i, j]`` -- inverse-dynamics residuals M q'' + C + G - tau = 0 at the "dynamics" points;
 * one ``Block`` per constraint plugin, ``c_<k>_<plugin>``, holding its families (and auxiliaries);
 * one ``Block`` ``cost`` holding one ``Expression`` per cost term and the auxiliaries of the cost;
-* the ``Objective`` ``objective`` = sum of coefficient * term.
+* the ``Objective`` ``objective`` = sum of coefficient * term;
+* the ``Suffix`` ``scaling_factor`` (Pyomo's convention) for the torques and auxiliaries.
 """
 from __future__ import annotations
 
@@ -172,6 +174,30 @@ def drop_unused_jerk(tr: Transcription):
         for name in tr.jerk_components:
             m.del_component(name)
         m.del_component("qddd")
+
+
+def set_scaling(tr: Transcription, ctx: Context):
+    """Pyomo ``scaling_factor`` suffix for the pointwise torques and auxiliaries (slacks): per
+    component and column, 1 / (their largest magnitude at the start, at least 1), so that Ipopt
+    sees torques of hundreds of N m and powers of hundreds of W at the order of the joint angles.
+    Measured on the handstand (N = 20): fewer iterations and the same optima. A suffix the user
+    sets on the model before solving takes precedence (ocframe only fills missing entries)."""
+    m = tr.model
+    suffix = m.component("scaling_factor")
+    if suffix is None:
+        suffix = m.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
+    pointwise = [m.tau] + [v for v in m.component_objects(pyo.Var, descend_into=True)
+                           if v.local_name.startswith("aux_")]
+    limits = [abs(b) for lim in ctx.torque_limits.values() for b in lim]
+    for var in pointwise:
+        if var is m.tau and limits:
+            typical = max(limits)
+        else:
+            typical = max((abs(vd.value or 0.0) for vd in var.values()), default=1.0)
+        scale = 1.0 / max(1.0, typical)
+        for vd in var.values():
+            if suffix.get(vd) is None:
+                suffix[vd] = scale
 
 
 def set_objective(tr: Transcription, terms):

@@ -305,3 +305,27 @@ def test_edited_cost_expression_is_evaluated_as_written():
     m.cost.J_s.set_value(m.cost.J_s.expr + m.q[1, 0] ** 4)
     nlp = OcframeNLP(m)
     check_values(m, nlp, _random_point(nlp, 14))
+
+
+def test_scaling_torques_from_limits_and_gradient_rule_for_rows():
+    """Torques scaled by 1 / the largest torque limit (110 N m on the handstand), the slacks by
+    their largest start value; each row's largest scaled gradient entry at most 100 at the start
+    (Ipopt's own gradient-based rule); a value the user puts in the suffix wins."""
+    m = _model(("handstand", "spline-c3", "knots"))
+    v = m.tau[0, 3]
+    m.scaling_factor[v] = 0.5
+    nlp = OcframeNLP(m)
+    names = nlp.primals_names()
+    sx = nlp.get_primals_scaling()
+    tau = np.array([sx[i] for i, n in enumerate(names) if n.startswith("tau[") and n != "tau[0,3]"])
+    assert np.allclose(tau, 1 / 110)
+    assert sx[names.index("tau[0,3]")] == 0.5
+    slack = [i for i, n in enumerate(names) if "aux_p_plus" in n]
+    x0 = nlp.init_primals()
+    assert np.allclose(sx[slack], 1 / max(1.0, np.abs(x0[slack]).max()))
+    assert np.all(sx[[i for i, n in enumerate(names) if n.startswith("coef[")]] == 1.0)
+    sg = nlp.get_constraints_scaling()
+    J = abs(nlp.evaluate_jacobian().tocsr()).multiply(1 / sx[None, :]).tocsr()
+    scaled = np.asarray(J.max(axis=1).todense()).ravel() * sg
+    assert np.all(sg <= 1.0) and np.all(scaled <= 100.0 * (1 + 1e-12))
+    assert np.any(sg < 1.0)  # the handstand's dynamics rows have large gradients

@@ -1,11 +1,12 @@
 """The paper's parameterization (section 4): a C3 spline of quartics per joint, tau by inverse dynamics.
 
 Per joint the free parameters are X = (q'(0), q(0), q(t_2), ..., q(t_N), q(T), q'(T)), 9 (N + 3) of
-them for the handstand. Pyomo holds X as ``X[j, k]`` and, at each time point p, q, q', q'' as
-variables pinned to X by the linear spline map (``spline_q``, ``spline_qd``, ``spline_qdd``) and
-tau pinned by the inverse-dynamics equality ``dynamics``. Eliminating those equalities gives back the
-paper's reduced problem in X alone -- the optimum is the same; holding them keeps every nonlinear row
-a function of one time point, so the Hessian stays exact, sparse and cheap.
+them for the handstand; Pyomo holds the same spline space in the local quartic B-spline basis
+(``coef[j, k]``, option ``variables``). At each time point p, q, q', q'' are Pyomo Expressions,
+linear in the coefficients of the (at most 5) B-splines alive there, and tau is a variable pinned by
+the inverse-dynamics equality ``dynamics``. Eliminating tau gives back the paper's reduced problem
+in X alone -- the optimum is the same; holding it keeps every nonlinear row a function of one time
+point and of the coefficients of one piece, so the Hessian stays exact, sparse and cheap.
 
 Time points: the N + 1 knots and ``quadrature`` Gauss-Legendre points per subinterval (the cost
 integrals). Path constraints go at the knots (``mode = "knots"``, the paper) or at every point
@@ -80,16 +81,15 @@ def build(ctx, opts):
         d4 = bs.derivative(4)(T - 0.5 * T / N)  # 4th derivative on the last piece
         m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
             float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
-    add_pointwise_variables(m, P, n, names=("q", "qd", "qdd", "tau", "qddd"))
-    for d, (name, var) in enumerate((("spline_q", m.q), ("spline_qd", m.qd), ("spline_qdd", m.qdd),
-                                     ("spline_qddd", m.qddd))):
+    add_pointwise_variables(m, P, n, names=("tau",))
+    for d, name in enumerate(("q", "qd", "qdd", "qddd")):
         Bd = basis[d]
 
-        def rule(_, p, j, Bd=Bd, var=var):
+        def rule(_, p, j, Bd=Bd):
             nz = np.nonzero(np.abs(Bd[p]) > 1e-15)[0]
-            return var[p, j] == sum(float(Bd[p, k]) * m.coef[j, k] for k in nz)
+            return sum(float(Bd[p, k]) * m.coef[j, k] for k in nz)
 
-        m.add_component(name, pyo.Constraint(range(P), range(n), rule=rule))
+        m.add_component(name, pyo.Expression(range(P), range(n), rule=rule))
 
     # Initial guess: the spline that best fits the guessed q(t), then tau by inverse dynamics.
     f = guess_trajectory(ctx)
@@ -102,14 +102,10 @@ def build(ctx, opts):
     for j in range(n):
         for k in range(nb):
             m.coef[j, k].set_value(float(C0[k, j]))
-    q, qd, qdd, qddd = (Bd @ C0 for Bd in basis)
+    q, qd, qdd = (Bd @ C0 for Bd in basis[:3])
     tau = ctx.model.inverse_dynamics(q, qd, qdd)
     for p in range(P):
         for j in range(n):
-            m.qddd[p, j].set_value(float(qddd[p, j]))
-            m.q[p, j].set_value(float(q[p, j]))
-            m.qd[p, j].set_value(float(qd[p, j]))
-            m.qdd[p, j].set_value(float(qdd[p, j]))
             m.tau[p, j].set_value(float(tau[p, j]))
 
     def parameters():
@@ -126,7 +122,7 @@ def build(ctx, opts):
     info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
             "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
             "n_parameters": n * K, "variables": opts["variables"], "n_points": P}
-    tr = Transcription(m, times, sets, weights, sample, knots, info, jerk_components=("spline_qddd",))
+    tr = Transcription(m, times, sets, weights, sample, knots, info, jerk_components=())
     tr.parameters = parameters
     return tr
 

@@ -1,8 +1,8 @@
 """The handstand in dense mode: between the knots, where the paper reports infringements, ocframe
 holds the torque bounds and the unilateral contact to 1e-6 (relative to the bound, floor 1) on the
-grid of 50 points per subinterval. Long solves (refinement rounds included): N = 10 here, measured
-26 s (alpha = 1, 3 rounds) and 166 s (alpha = 0.01, 3 rounds) on the 2-core machine; at N = 20 the
-refined re-solves did not finish within 5 minutes (see docs/handstand.md)."""
+grid of 50 points per subinterval. Long solves (refinement rounds included), at the issue's N = 20:
+measured 33 s (alpha = 1: 3 rounds, 105 iterations) and 131 s (alpha = 0.01: 3 rounds, 337
+iterations) on the 2-core machine."""
 from pathlib import Path
 
 import pytest
@@ -15,7 +15,7 @@ FREE = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "free
 @pytest.mark.slow
 @pytest.mark.parametrize("alpha", [1.0, 0.01])
 def test_dense_mode_has_no_violation_between_knots(alpha):
-    sol = solve(FREE, overrides={"alpha": alpha, "N": 10, "mode": "dense"})
+    sol = solve(FREE, overrides={"alpha": alpha, "N": 20, "mode": "dense"})
     # Optimal, or converged to Ipopt's acceptable tolerances in a refinement round (seen on CI:
     # the refined re-solves are not bitwise reproducible across processes).
     assert sol.status in (0, 1), sol.status_msg

@@ -157,8 +157,34 @@ def family_key(exprs, inputs, params=(), hessian=True) -> str:
     """The disk-cache key of a family: changes whenever anything that shapes the code changes."""
     import sympy
 
-    return _digest(CODE_VERSION, _source_digest(), sympy.srepr(list(exprs)), sympy.srepr(list(inputs)),
+    return _digest(CODE_VERSION, _source_digest(), _tree_digest(exprs), sympy.srepr(list(inputs)),
                    sympy.srepr(list(params)), str(bool(hessian)))
+
+
+def _tree_digest(exprs) -> str:
+    """A structural digest of SymPy expressions, equal exactly when their ``srepr`` would be.
+
+    Each distinct subtree is digested once (the Newton-Euler expressions share most of theirs), so
+    this costs a fraction of ``srepr`` (measured: 0.7 s for the handstand dynamics)."""
+    import sympy
+
+    memo = {}
+    for root in exprs:
+        stack = [root]
+        while stack:  # post-order without recursion: deep trees exceed Python's recursion limit
+            e = stack[-1]
+            if e in memo:
+                stack.pop()
+                continue
+            pending = [a for a in e.args if a not in memo]
+            if pending:
+                stack.extend(pending)
+                continue
+            stack.pop()
+            text = sympy.srepr(e) if not e.args else \
+                type(e).__name__ + "(" + ",".join(memo[a] for a in e.args) + ")"
+            memo[e] = hashlib.sha1(text.encode()).hexdigest()[:20]
+    return ",".join(memo[e] for e in exprs)
 
 
 _SOURCE_DIGEST = None

@@ -196,12 +196,12 @@ class _Inputs:
     def hess_values(self, hv):
         f = self.f
         parts = [hv[:, self._hs].ravel()]
-        if self.lin.size:
+        if self.lin.size and len(f.hess_rows):
             H = np.zeros((self.P, f.n_in, f.n_in))
             H[:, f.hess_rows, f.hess_cols] = hv
             H[:, f.hess_cols, f.hess_rows] = hv
             Hll = H[:, self.lin][:, :, self.lin]
-            full = np.einsum("pka,pkl,plb->pab", self.A, Hll, self.A, optimize=True)
+            full = np.matmul(np.swapaxes(self.A, 1, 2), Hll @ self.A)  # A_p^T H_p A_p
             parts.append(full[self._hmask])
             if self._sm.size:
                 Hsl = H[:, self._sel_mixed][:, :, self.lin] @ self.A  # (P, n_mixed, L)

@@ -26,8 +26,10 @@ from ._transcription import (Transcription, add_contribution, add_dynamics, drop
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
-DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes", "mu_strategy": "adaptive"
-}
+#: MUMPS ordering AMF: what MUMPS picks itself on knots-mode problems; on dense-mode ones it would
+#: pick QAMD, measured 190 against 125 ms per iteration (free handstand, N = 20, dense).
+DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
+                 "mumps_pivot_order": 2}
 #: ... and with ``hessian = "limited-memory"``. Three L-BFGS pairs instead of Ipopt's 6: every
 #: iteration's low-rank KKT solve gets cheaper (measured on the free handstand, N = 20: 44 ms
 #: against 54 ms per iteration, 104 ms with 20 pairs) and the iteration counts stayed comparable.
@@ -135,7 +137,9 @@ def _refine(problem, built, sol, progress):
     for k in range(rounds):
         times = sorted({round(t, 12) for t in sol._violating_times(tol)} - {round(t, 12) for t in added})
         history.append({"round": k, "max_relative_violation": max(
-            (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times)})
+            (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times),
+            "iterations": sol.iterations - sum(h["iterations"] for h in history),
+            "status": sol.status_msg})
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
         if not times or sol.status not in (0, 1):
             break

@@ -169,3 +169,32 @@ def test_cached_family_alias_skips_build(tmp_path, monkeypatch):
     f2 = _codegen.cached_family("alias", "some-alias", build)
     assert len(calls) == 1 and f2.value([3.0]) == pytest.approx([9.0])
     assert f1.key == f2.key != _codegen.cached_family("alias", "other-alias", build).key
+
+
+def _expressions():
+    from hypothesis import strategies as st
+
+    leaves = st.sampled_from([x, y, w, sp.Integer(2), sp.Rational(1, 3), sp.Float(0.5), sp.Float(0.25)])
+
+    def grow(children):
+        return st.one_of(
+            st.tuples(children, children).map(lambda t: t[0] + t[1]),
+            st.tuples(children, children).map(lambda t: t[0] * t[1]),
+            children.map(sp.sin), children.map(sp.cos),
+            st.tuples(children, st.integers(2, 3)).map(lambda t: t[0] ** t[1]))
+
+    return st.recursive(leaves, grow, max_leaves=12)
+
+
+def test_tree_digest_equal_exactly_when_srepr_is():
+    """The cache key's structural digest separates what srepr separates, and nothing else."""
+    from hypothesis import given, settings
+
+    @settings(max_examples=200, deadline=None)
+    @given(_expressions(), _expressions())
+    def check(e1, e2):
+        same = sp.srepr(e1) == sp.srepr(e2)
+        assert (_codegen._tree_digest([e1]) == _codegen._tree_digest([e2])) == same
+        assert _codegen._tree_digest([e1, e2]) != _codegen._tree_digest([e2, e1]) or same
+
+    check()

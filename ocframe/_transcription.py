@@ -177,11 +177,13 @@ def drop_unused_jerk(tr: Transcription):
 
 
 def set_scaling(tr: Transcription, ctx: Context):
-    """Pyomo ``scaling_factor`` suffix for the pointwise torques and auxiliaries (slacks): per
-    component and column, 1 / (their largest magnitude at the start, at least 1), so that Ipopt
-    sees torques of hundreds of N m and powers of hundreds of W at the order of the joint angles.
-    Measured on the handstand (N = 20): fewer iterations and the same optima. A suffix the user
-    sets on the model before solving takes precedence (ocframe only fills missing entries)."""
+    """Pyomo ``scaling_factor`` suffix for the pointwise torques and auxiliaries (slacks), one
+    factor per component: torques 1 / the largest torque limit (when a torque-bounds plugin set
+    them), otherwise 1 / (the largest start magnitude, at least 1), so that Ipopt sees torques of
+    ~100 N m and powers of ~100 W at the order of the joint angles. Measured on the free handstand
+    (N = 20, alpha = 0.01): per-joint factors ended in worse local minima (J = 0.259, 0.275) than
+    one factor per component (0.177), unscaled 0.302. A suffix value the user sets on the model before solving wins (ocframe only fills missing
+    entries)."""
     m = tr.model
     suffix = m.component("scaling_factor")
     if suffix is None:

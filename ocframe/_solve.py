@@ -6,6 +6,7 @@ A failed or interrupted solve is data, not an exception: it returns a Solution w
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 import signal
@@ -112,15 +113,51 @@ class _Interrupt:
 
 def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     """Solve a problem (a Problem or the path of a problem file). ``progress(it, obj, inf_pr,
-    inf_du)`` is called at each Ipopt iteration; ``guess`` may be a Solution to start from."""
+    inf_du)`` is called at each Ipopt iteration; ``guess`` may be a Solution to start from.
+    In dense mode the same problem is solved first in knots mode and the dense solve starts from
+    that optimum (see _knots_start), then refines (_refine); iterations and wall time add up."""
     if not isinstance(problem, Problem):
         problem = load_problem(problem, overrides)
+    guess, start = _knots_start(problem, guess, progress)
+    if start is not None and start.message == "interrupted by the user":
+        return start
     built = build(problem, guess)
     sol = solve_built(built, progress=progress)
-    return _refine(problem, built, sol, progress)
+    if start is None:
+        return _refine(problem, built, sol, progress)
+    sol.iterations += start.iterations
+    sol.wall_time_s += start.wall_time_s
+    sol = _refine(problem, built, sol, progress, base_iterations=start.iterations)
+    sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
+                                "iterations": start.iterations, "wall_time_s": start.wall_time_s,
+                                "used": start.status in (0, 1)}
+    return sol
 
 
-def _refine(problem, built, sol, progress):
+def _knots_start(problem, guess, progress):
+    """Dense mode starts from the knots-mode optimum of the same problem (``[solver] dense_start =
+    "knots"``, the default; ``"guess"`` starts from the problem's guess). Measured on the free
+    handstand, N = 20: from the knots optimum the dense solve reaches J = 1.857 (alpha = 1) and
+    0.187 (alpha = 0.01), from the file's guess 2.783 and 0.267 -- worse local minima. Returns the
+    guess to use and the knots-mode Solution (None when not used); a failed knots solve leaves
+    the guess as it was."""
+    choice = problem.solver.get("dense_start", "knots")
+    if choice not in ("knots", "guess"):
+        raise OcframeError(f"{problem.path.name}: [solver] dense_start: expected \"knots\" or \"guess\", "
+                           f"given {choice!r}")
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    mode = plugin.options.get("mode")
+    if (choice == "guess" or problem.parameterization.options.get("mode") != "dense"
+            or mode is None or "knots" not in (mode.choices or ())):
+        return guess, None
+    knots = copy.deepcopy(problem)
+    knots.parameterization.options["mode"] = "knots"
+    knots.parameterization.options.pop("extra_times", None)
+    start = solve_built(build(knots, guess), progress=progress)
+    return (start if start.status in (0, 1) else guess), start
+
+
+def _refine(problem, built, sol, progress, base_iterations=0):
     """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
     by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
     solve again from the previous solution (at most ``refine`` rounds). Needs a parameterization
@@ -138,7 +175,7 @@ def _refine(problem, built, sol, progress):
         times = sorted({round(t, 12) for t in sol._violating_times(tol)} - {round(t, 12) for t in added})
         history.append({"round": k, "max_relative_violation": max(
             (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times),
-            "iterations": sol.iterations - sum(h["iterations"] for h in history),
+            "iterations": sol.iterations - base_iterations - sum(h["iterations"] for h in history),
             "status": sol.status_msg})
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
         if not times or sol.status not in (0, 1):
@@ -159,8 +196,8 @@ def solve_built(built: Built, progress=None) -> "Solution":
 
     solver = dict(built.problem.solver)
     hessian = solver.pop("hessian", "exact")
-    solver.pop("refine", None)
-    solver.pop("refine_tol", None)
+    for key in ("refine", "refine_tol", "dense_start"):
+        solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{built.problem.path.name}: [solver] hessian: expected \"exact\" or "
                            f"\"limited-memory\", given {hessian!r}")
@@ -170,7 +207,7 @@ def solve_built(built: Built, progress=None) -> "Solution":
     ipopt_opts.update(solver.pop("ipopt", {}))
     if solver:
         raise OcframeError(f"{built.problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
-                           "the keys are hessian, ipopt, refine and refine_tol")
+                           "the keys are hessian, ipopt, refine, refine_tol and dense_start")
     nlp = OcframeNLP(built.transcription.model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []

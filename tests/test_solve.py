@@ -203,3 +203,32 @@ def test_unknown_top_level_key(tmp_path):
     path = _problem_file(tmp_path, '[parameterisation]\nplugin = "collocation"\n')
     with pytest.raises(OcframeError, match=r"bad\.toml: unknown key 'parameterisation'"):
         load_problem(path)
+
+
+FREE = Path(__file__).resolve().parents[1] / "examples" / "handstand" / "free.toml"
+
+
+def test_dense_mode_starts_from_the_knots_optimum():
+    """Dense mode first solves the same problem in knots mode; the dense solve starts from it, and
+    the iterations of the knots solve and of every refinement round add up to the total."""
+    problem = load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "dense"})
+    knots = solve(load_problem(FREE, {"alpha": 1.0, "N": 3}))
+    sol = solve(problem)
+    start = sol.extra["dense_start"]
+    assert start["used"] and start["mode"] == "knots"
+    assert start["J"] == pytest.approx(knots.costs["J"], rel=1e-9)
+    assert start["iterations"] == knots.iterations
+    assert sol.iterations == start["iterations"] + sum(r["iterations"] for r in sol.extra["refinement"])
+    assert sol.costs["J"] >= knots.costs["J"] * (1 - 1e-6)  # more constraints, never a lower optimum
+    assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
+
+
+def test_dense_start_guess_and_bad_value():
+    problem = load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "dense"})
+    problem.solver["dense_start"] = "guess"
+    sol = solve(problem)
+    assert "dense_start" not in sol.extra
+    assert sol.iterations == sum(r["iterations"] for r in sol.extra["refinement"])
+    problem.solver["dense_start"] = "knot"
+    with pytest.raises(OcframeError, match=r"\[solver\] dense_start: expected \"knots\" or \"guess\""):
+        solve(problem)

@@ -138,16 +138,17 @@ def _knots_start(problem, guess, progress):
     """Dense mode starts from the knots-mode optimum of the same problem (``[solver] dense_start =
     "knots"``, the default; ``"guess"`` starts from the problem's guess). Measured on the free
     handstand, N = 20: from the knots optimum the dense solve reaches J = 1.857 (alpha = 1) and
-    0.187 (alpha = 0.01), from the file's guess 2.783 and 0.267 -- worse local minima. Returns the
-    guess to use and the knots-mode Solution (None when not used); a failed knots solve leaves
-    the guess as it was."""
+    0.187 (alpha = 0.01), from the file's guess 2.783 and 0.267 -- worse local minima. A Solution
+    passed as ``guess`` (continuation) is used as it is: a neighbouring dense optimum is the
+    better start. Returns the guess to use and the knots-mode Solution (None when not used); a
+    failed knots solve leaves the guess as it was."""
     choice = problem.solver.get("dense_start", "knots")
     if choice not in ("knots", "guess"):
         raise OcframeError(f"{problem.path.name}: [solver] dense_start: expected \"knots\" or \"guess\", "
                            f"given {choice!r}")
     plugin = _registry.load("parameterizations", problem.parameterization.plugin)
     mode = plugin.options.get("mode")
-    if (choice == "guess" or problem.parameterization.options.get("mode") != "dense"
+    if (choice == "guess" or isinstance(guess, Solution) or problem.parameterization.options.get("mode") != "dense"
             or mode is None or "knots" not in (mode.choices or ())):
         return guess, None
     knots = copy.deepcopy(problem)

@@ -232,3 +232,10 @@ def test_dense_start_guess_and_bad_value():
     problem.solver["dense_start"] = "knot"
     with pytest.raises(OcframeError, match=r"\[solver\] dense_start: expected \"knots\" or \"guess\""):
         solve(problem)
+
+
+def test_dense_mode_continues_from_a_given_solution():
+    """A Solution passed as guess (continuation) is used as it is, without the knots start."""
+    first = solve(load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "dense"}))
+    sol = solve(load_problem(FREE, {"alpha": 0.5, "N": 3, "mode": "dense"}), guess=first)
+    assert sol.success and "dense_start" not in sol.extra

@@ -1,8 +1,8 @@
 """The handstand in dense mode: between the knots, where the paper reports infringements, ocframe
 holds the torque bounds and the unilateral contact to 1e-6 (relative to the bound, floor 1) on the
 grid of 50 points per subinterval. Long solves (refinement rounds included), at the issue's N = 20:
-measured 24 s (alpha = 1: 3 rounds, 105 iterations) and 44 s (alpha = 0.01: 3 rounds, 223
-iterations) end to end on the 2-core machine."""
+measured 23 s (alpha = 1: knots-mode start + 3 rounds, 159 iterations) and 80 s (alpha = 0.01:
+knots-mode start + 3 rounds, 509 iterations) end to end on the 2-core machine."""
 from pathlib import Path
 
 import pytest

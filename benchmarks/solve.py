@@ -3,9 +3,10 @@
 For alpha = 1 and alpha = 0.01, with the exact Hessian and with limited-memory (L-BFGS), prints
 Ipopt's status, iterations, wall time and the time spent in function evaluations. Each solve runs in
 a fresh subprocess after one warm-up solve has filled the code cache, so the figures are solver
-time, not SymPy derivation time.
+time, not SymPy derivation time. ``--mode dense`` times the dense-mode solves instead (exact
+Hessian; knots-mode start and refinement rounds included, the rounds listed).
 
-    python benchmarks/solve.py [--N 20]
+    python benchmarks/solve.py [--N 20] [--mode dense]
 """
 from __future__ import annotations
 
@@ -22,15 +23,18 @@ PROBLEM = ROOT / "examples" / "handstand" / "free.toml"
 CHILD = """
 import json, sys
 from ocframe._solve import solve
-sol = solve(sys.argv[1], overrides={"alpha": float(sys.argv[2]), "N": int(sys.argv[3]), "hessian": sys.argv[4]})
+sol = solve(sys.argv[1], overrides={"alpha": float(sys.argv[2]), "N": int(sys.argv[3]), "hessian": sys.argv[4],
+                                    "mode": sys.argv[5]})
 print(json.dumps({"status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
                   "wall": sol.wall_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
-                  "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e")}))
+                  "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
+                  "rounds": sol.extra.get("refinement", []), "start": sol.extra.get("dense_start"),
+                  "violation": max((v["relative"] for v in sol.violations.values()), default=0.0)}))
 """
 
 
-def run(alpha, N, hessian):
-    out = subprocess.run([sys.executable, "-c", CHILD, str(PROBLEM), str(alpha), str(N), hessian],
+def run(alpha, N, hessian, mode="knots"):
+    out = subprocess.run([sys.executable, "-c", CHILD, str(PROBLEM), str(alpha), str(N), hessian, mode],
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -38,18 +42,24 @@ def run(alpha, N, hessian):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--N", type=int, default=20)
+    ap.add_argument("--mode", choices=("knots", "dense"), default="knots")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
     run(1.0, 2, "exact")  # fill the code cache
     print(f"{'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} "
           f"{'J':>8} {'J_s':>8} {'J_e':>8}")
     for alpha in (1.0, 0.01):
-        for hessian in ("exact", "limited-memory"):
-            r = run(alpha, args.N, hessian)
+        for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
+            r = run(alpha, args.N, hessian, args.mode)
             status = "optimal" if r["success"] else r["status"][:10]
             print(f"{alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} {r['wall']:>7.2f} "
                   f"{r['eval']:>7.2f} {r['build']:>7.2f} {r['J']:>8.4g} {r['J_s']:>8.4g} {r['J_e']:>8.4g}",
                   flush=True)
+            if args.mode == "dense":
+                start = r["start"] or {}
+                print(f"{'':>6} knots-mode start: {start.get('iterations', '-')} it; rounds (added points, "
+                      f"iterations): {[(h['added_points'], h['iterations']) for h in r['rounds']]}; "
+                      f"largest relative violation {r['violation']:.1e}", flush=True)
 
 
 if __name__ == "__main__":

@@ -127,6 +127,7 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
         return _refine(problem, built, sol, progress)
     sol.iterations += start.iterations
     sol.wall_time_s += start.wall_time_s
+    sol.eval_time_s += start.eval_time_s
     sol = _refine(problem, built, sol, progress, base_iterations=start.iterations)
     sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
                                 "iterations": start.iterations, "wall_time_s": start.wall_time_s,
@@ -186,6 +187,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         built = build(problem, guess=sol)
         new = solve_built(built, progress=progress)
         new.wall_time_s += sol.wall_time_s
+        new.eval_time_s += sol.eval_time_s
         new.iterations += sol.iterations
         sol = new
     sol.extra["refinement"] = history

@@ -265,13 +265,13 @@ class OcframeNLP(NLP):
         self._families = []  # (FamilyData, _Inputs, row0)
         self._generic = []  # (row, body, vars, cols): nonlinear rows handled generically
         lin_r, lin_c, lin_v, lin_const = [], [], [], {}
-        lb, ub, names = [], [], []
+        lb, ub, datas = [], [], []
         row = 0
         for con in model.component_objects(pyo.Constraint, active=True, sort=True):
             fd = getattr(con, "_ocframe_family", None)
             if fd is not None and self._family_intact(con, fd):
                 self._families.append((fd, _Inputs(fd, self._resolve, self._n), row))
-                names.extend(cd.name for cd in con.values())
+                datas.extend(con.values())
                 lb.append(fd.lower.ravel())
                 ub.append(fd.upper.ravel())
                 row += fd.lower.size
@@ -298,12 +298,12 @@ class OcframeNLP(NLP):
                     self._generic.append((row, body, vs, [self._col[id(v)] for v in vs]))
                 lb.append([lo])
                 ub.append([hi])
-                names.append(cd.name)
+                datas.append(cd)
                 row += 1
         self._m = row
         self._g_lb = np.concatenate(lb) if lb else np.zeros(0)
         self._g_ub = np.concatenate(ub) if ub else np.zeros(0)
-        self._con_names = names
+        self._con_datas = datas  # one ConstraintData per row
         self._lin = sps.csr_matrix((lin_v, (lin_r, lin_c)), shape=(self._m, self._n))
         self._lin_const = np.zeros(self._m)
         for r, c in lin_const.items():
@@ -379,7 +379,7 @@ class OcframeNLP(NLP):
         return self._m
 
     def constraint_names(self):
-        return list(self._con_names)
+        return [cd.name for cd in self._con_datas]
 
     def nnz_jacobian(self):
         return len(self._jac_rows)
@@ -440,54 +440,60 @@ class OcframeNLP(NLP):
     # MAX_GRADIENT at the starting point) computed here, because user scaling replaces Ipopt's.
     MAX_GRADIENT = 100.0
 
-    def _suffix_values(self, datas, default):
+    def _scaling(self):
+        """(objective, primals, constraints) scaling factors, computed once at the starting point;
+        None when the model has no ``scaling_factor`` suffix."""
+        if not hasattr(self, "_scales"):
+            self._scales = self._compute_scaling()
+        return self._scales
+
+    def _compute_scaling(self):
         suffixes = [s for s in self._model.component_data_objects(pyo.Suffix, descend_into=True)
                     if s.local_name == "scaling_factor"]
-        out = np.full(len(datas), np.nan)
-        for s in suffixes:
-            for i, d in enumerate(datas):
-                v = s.get(d)
-                if v is not None:
-                    out[i] = float(v)
-        return out if default is None else np.where(np.isnan(out), default, out)
+        if not suffixes:
+            return None
+
+        def given(datas):  # the suffix value of each component, NaN where none is set
+            out = np.full(len(datas), np.nan)
+            for s in suffixes:
+                for i, d in enumerate(datas):
+                    v = s.get(d)
+                    if v is not None:
+                        out[i] = float(v)
+            return out
+
+        def gradient_rule(grad_max):
+            return np.minimum(1.0, self.MAX_GRADIENT / np.maximum(grad_max, 1e-300))
+
+        sx = given(self._vars)
+        sx = np.where(np.isnan(sx), 1.0, sx)
+        keep = self._x
+        self._x = self.init_primals()
+        try:
+            J = abs(self.evaluate_jacobian().tocsr()) @ sps.diags(1.0 / sx)
+            g = self.evaluate_grad_objective() / sx
+        finally:
+            self._x = keep
+        sg = given(self._con_datas)
+        sg = np.where(np.isnan(sg), gradient_rule(J.max(axis=1).toarray().ravel()), sg)
+        so = given([self._objective])[0]
+        so = float(gradient_rule(np.abs(g).max(initial=0.0)) if np.isnan(so) else so)
+        return so, sx, sg
 
     def has_scaling(self):
-        return any(s.local_name == "scaling_factor"
-                   for s in self._model.component_data_objects(pyo.Suffix, descend_into=True))
-
-    def get_primals_scaling(self):
-        if not self.has_scaling():
-            return None
-        return self._suffix_values(self._vars, 1.0)
-
-    def _gradient_rule(self, grad_max):
-        return np.minimum(1.0, self.MAX_GRADIENT / np.maximum(grad_max, 1e-300))
-
-    def get_constraints_scaling(self):
-        if not self.has_scaling():
-            return None
-        sx = self.get_primals_scaling()
-        keep = (self._x.copy(), self._y.copy())
-        self.set_primals(self.init_primals())
-        J = self.evaluate_jacobian().tocsr() @ sps.diags(1.0 / sx)
-        self._x, self._y = keep
-        rows = np.zeros(self._m)
-        np.maximum.at(rows, *(lambda c: (c.row, np.abs(c.data)))(J.tocoo()))
-        cons = [c for c in self._model.component_data_objects(pyo.Constraint, active=True, sort=True)]
-        given = self._suffix_values(cons, None) if len(cons) == self._m else np.full(self._m, np.nan)
-        return np.where(np.isnan(given), self._gradient_rule(rows), given)
+        return self._scaling() is not None
 
     def get_obj_scaling(self):
-        if not self.has_scaling():
-            return None
-        given = self._suffix_values([self._objective], None)[0]
-        if not np.isnan(given):
-            return float(given)
-        keep = self._x.copy()
-        self.set_primals(self.init_primals())
-        g = self.evaluate_grad_objective() / self.get_primals_scaling()
-        self._x = keep
-        return float(self._gradient_rule(np.abs(g).max(initial=0.0)))
+        s = self._scaling()
+        return None if s is None else s[0]
+
+    def get_primals_scaling(self):
+        s = self._scaling()
+        return None if s is None else s[1]
+
+    def get_constraints_scaling(self):
+        s = self._scaling()
+        return None if s is None else s[2]
 
     def report_solver_status(self, status_code, status_message):
         pass

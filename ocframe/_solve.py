@@ -125,14 +125,19 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     sol = solve_built(built, progress=progress)
     if start is None:
         return _refine(problem, built, sol, progress)
-    sol.iterations += start.iterations
-    sol.wall_time_s += start.wall_time_s
-    sol.eval_time_s += start.eval_time_s
+    _count_earlier(sol, start)
     sol = _refine(problem, built, sol, progress, base_iterations=start.iterations)
     sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
                                 "iterations": start.iterations, "wall_time_s": start.wall_time_s,
                                 "used": start.status in (0, 1)}
     return sol
+
+
+def _count_earlier(sol, earlier):
+    """A solve continued from ``earlier`` reports the iterations and times of both."""
+    sol.iterations += earlier.iterations
+    sol.wall_time_s += earlier.wall_time_s
+    sol.eval_time_s += earlier.eval_time_s
 
 
 def _knots_start(problem, guess, progress):
@@ -186,9 +191,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         problem.parameterization.options["extra_times"] = added
         built = build(problem, guess=sol)
         new = solve_built(built, progress=progress)
-        new.wall_time_s += sol.wall_time_s
-        new.eval_time_s += sol.eval_time_s
-        new.iterations += sol.iterations
+        _count_earlier(new, sol)
         sol = new
     sol.extra["refinement"] = history
     return sol
@@ -296,8 +299,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
                 else:
                     sol.costs[k] = v
     sol.violations = violations
-    found = path_violations(built, traj)
-    sol._violation_rows = found.pop("_rows")
+    found, worst = path_violations(built, traj)
+    sol._violation_rows = (np.asarray(traj["t"]), worst)
     sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
     sol.extra["model_path"] = str(model.path)
@@ -321,9 +324,10 @@ def _reported(built, traj, key, spec):
     return abs(value) if spec.get("absolute") else value
 
 
-def path_violations(built, traj) -> dict:
+def path_violations(built, traj):
     """Largest violation of every path-constraint family on the trajectory's grid (50 points per
-    subinterval), absolute and relative to max(1, |bound|)."""
+    subinterval), absolute and relative to max(1, |bound|), and the largest relative violation
+    of any family at each grid time (what refinement reads): ``({family: {...}}, rel (len(t),))``."""
     from ._codegen import compile_family
 
     ctx = built.ctx
@@ -349,8 +353,7 @@ def path_violations(built, traj) -> dict:
             label = c.labels[i[1]] if c.labels else str(i[1])
             out[f"{name}.{c.name}"] = {"absolute": float(viol.max()), "relative": float(rel.max()),
                                        "worst": label, "t": float(traj["t"][i[0]])}
-    out["_rows"] = (np.asarray(traj["t"]), np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"])))
-    return out
+    return out, (np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"])))
 
 
 def _sample(built, t):

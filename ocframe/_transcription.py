@@ -182,8 +182,8 @@ def set_scaling(tr: Transcription, ctx: Context):
     them), otherwise 1 / (the largest start magnitude, at least 1), so that Ipopt sees torques of
     ~100 N m and powers of ~100 W at the order of the joint angles. Measured on the free handstand
     (N = 20, alpha = 0.01): per-joint factors ended in worse local minima (J = 0.259, 0.275) than
-    one factor per component (0.177), unscaled 0.302. A suffix value the user sets on the model before solving wins (ocframe only fills missing
-    entries)."""
+    one factor per component (0.177), unscaled 0.302. A suffix value the user sets on the model
+    before solving wins (ocframe only fills missing entries)."""
     m = tr.model
     suffix = m.component("scaling_factor")
     if suffix is None:

@@ -122,7 +122,7 @@ def build(ctx, opts):
     info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
             "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
             "n_parameters": n * K, "variables": opts["variables"], "n_points": P}
-    tr = Transcription(m, times, sets, weights, sample, knots, info, jerk_components=())
+    tr = Transcription(m, times, sets, weights, sample, knots, info)
     tr.parameters = parameters
     return tr
 

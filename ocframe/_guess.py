@@ -20,18 +20,24 @@ import numpy as np
 from ._errors import OcframeError
 
 
-def _angles(value, n, where):
-    if isinstance(value, dict) and set(value) == {"deg"}:
-        value = [math.radians(v) for v in value["deg"]]
+def _angles(value, n, where, angular=None):
+    """A posture: n values in radians, or { deg = [...] } (degrees for the angles; a floating
+    root's root_x and root_y stay in metres)."""
+    angular = angular if angular is not None else (True,) * n
+    if isinstance(value, dict) and set(value) == {"deg"} and isinstance(value["deg"], list):
+        value = [math.radians(v) if a else v for v, a in zip(value["deg"], angular)] + value["deg"][n:]
     if not (isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) for v in value)):
-        raise OcframeError(f"[guess] {where}: expected {n} joint angles (a list, or {{ deg = [...] }}), "
-                           f"given {value!r}")
+        raise OcframeError(f"[guess] {where}: expected {n} values, one per coordinate of q (a list, or "
+                           f"{{ deg = [...] }}), given {value!r}")
+    if not all(math.isfinite(v) for v in value):
+        raise OcframeError(f"[guess] {where}: expected finite numbers, given {value!r}; replace nan/inf")
     return np.asarray(value, float)
 
 
 def guess_trajectory(ctx):
     """A function t -> (q, qd, qdd), arrays (len(t), n), from ctx.guess."""
     g, n, T = ctx.guess, len(ctx.q), ctx.duration
+    angular = ctx.model.angular
     if g is None or (isinstance(g, dict) and not g):
         return lambda t: tuple(np.zeros((len(np.atleast_1d(t)), n)) for _ in range(3))
     if not isinstance(g, dict):  # a Solution
@@ -50,13 +56,13 @@ def guess_trajectory(ctx):
     knots_t, knots_q = [], []
     if "initial" in g:
         knots_t.append(0.0)
-        knots_q.append(_angles(g["initial"], n, "initial"))
+        knots_q.append(_angles(g["initial"], n, "initial", angular))
     for k, p in enumerate(g.get("postures", [])):
         knots_t.append(float(p["t"]))
-        knots_q.append(_angles(p["q"], n, f"postures[{k}].q"))
+        knots_q.append(_angles(p["q"], n, f"postures[{k}].q", angular))
     if "final" in g:
         knots_t.append(T)
-        knots_q.append(_angles(g["final"], n, "final"))
+        knots_q.append(_angles(g["final"], n, "final", angular))
     if not knots_t:
         knots_q = [np.zeros(n)]
         knots_t = [0.0]

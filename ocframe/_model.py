@@ -5,10 +5,11 @@ File format (see also ``docs/models.md``)::
     name = "gymnast"            # required, a string
     gravity = 9.81              # optional (default 9.81), m/s^2, acts along -y
 
-    [root]                      # required: the link fixed to the ground
+    [root]                      # required: the link without a parent
     link = "hand"               # required: names the one link without a parent
     position = [0.0, 0.0]       # optional (default [0, 0]): the root's proximal point, m
     angle = 0.0                 # optional (default 0): the root's absolute angle, rad
+    floating = false            # optional: true frees the root in the plane (no position, angle)
 
     [[links]]                   # required, one table per link
     name = "hand"               # required, unique
@@ -22,13 +23,15 @@ File format (see also ``docs/models.md``)::
     parent = "hand"             # required on every link but the root
     joint = "wrist"             # required on every link but the root, unique: names q_wrist
     at = 0.093                  # optional: where on the parent the joint sits (default: its length)
+    passive = false             # optional: true makes the joint unactuated (no torque)
     length = 0.201; mass = 3.808; com = 0.114; inertia = 0.016
 
     [points]                    # optional named points: a link and a distance along it
     A0 = { link = "hand", at = 0.093 }   # 0 <= at <= that link's length
 
 Conventions: x horizontal, y up, angles counter-clockwise.  The order of ``q`` is the order of the
-non-root links in the file.  ``theta_k = theta_parent + q_k``; distal point = proximal + length *
+non-root links in the file, after the three coordinates ``root_x``, ``root_y`` (m) and ``root_angle``
+(rad) of a floating root, which are unactuated.  ``theta_k = theta_parent + q_k``; distal point = proximal + length *
 (cos theta, sin theta); CoM = proximal + com * (cos theta, sin theta).  Unknown fields are errors (a
 misspelt ``lenght`` would otherwise silently fall back to nothing).
 
@@ -57,7 +60,10 @@ from . import _codegen
 # SymPy is imported inside the functions that derive: a warm start (everything cached on disk)
 # then never pays for importing it.
 
-FAMILY_KINDS = ("inverse_dynamics", "root_wrench", "energy", "mass_matrix", "point:<name>")
+FAMILY_KINDS = ("inverse_dynamics", "root_wrench", "energy", "momentum", "mass_matrix", "point:<name>")
+
+#: The generalized coordinates of a floating root, ahead of the joints in q (metres, metres, radians).
+ROOT_COORDINATES = ("root_x", "root_y", "root_angle")
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,7 @@ class Link:
     com: float
     inertia: float
     at: float | None = None  # attachment distance along the parent; None = the parent's distal point
+    passive: bool = False  # an unactuated joint: no torque, its equation of motion a constraint
 
 
 # ------------------------------------------------------------------------------------- loading
@@ -134,7 +141,7 @@ class _Checker:
 
 
 _TOP = ("name", "gravity", "root", "links", "points")
-_LINK = ("name", "parent", "joint", "at", "length", "mass", "com", "inertia")
+_LINK = ("name", "parent", "joint", "at", "passive", "length", "mass", "com", "inertia")
 
 
 def _validate(data: dict, src: str) -> dict:
@@ -163,6 +170,16 @@ def _validate(data: dict, src: str) -> dict:
                         cond_text=f"within [0, length={length}] (distance from the proximal joint)", unit=" m")
         inertia = ck.number(t, where, "inertia", cond=lambda v: v >= 0, cond_text=">= 0", unit=" kg m^2")
         at = ck.number(t, where, "at", required=False, unit=" m")
+        passive = t.get("passive", False)
+        if not isinstance(passive, bool):
+            ck.fail(where, "passive", f"must be true or false, given {passive!r}", "write passive = true")
+        if parent is None and passive:
+            ck.fail(where, "passive", "is given on a link without parent (the root has no joint)",
+                    "remove passive, or make the root floating ([root] floating = true: its coordinates "
+                    "are unactuated)")
+        if joint in ROOT_COORDINATES:
+            ck.fail(where, "joint", f"'{joint}' is reserved for the coordinates of a floating root",
+                    "rename the joint")
         if parent is not None and joint is None:
             ck.fail(where, "joint", "is missing (every link with a parent has a joint)", 'add joint = "<name>"')
         if parent is None and (joint is not None or at is not None):
@@ -174,14 +191,23 @@ def _validate(data: dict, src: str) -> dict:
                 ck.fail(where, "joint", f"'{joint}' is also the joint of link '{seen_joint[joint]}'",
                         "give every joint a unique name")
             seen_joint[joint] = lname
-        links.append(Link(lname, parent, joint, length, mass, com, inertia, at))
+        links.append(Link(lname, parent, joint, length, mass, com, inertia, at, passive))
     by_name = {l.name: l for l in links}
 
     root_t = data.get("root")
     if not isinstance(root_t, dict):
         ck.fail("model", "root", f"must be a [root] table, given {root_t!r}", '[root] with link = "<root link>"')
-    ck.known(root_t, "[root]", ("link", "position", "angle"))
+    ck.known(root_t, "[root]", ("link", "position", "angle", "floating"))
     root = ck.string(root_t, "[root]", "link")
+    floating = root_t.get("floating", False)
+    if not isinstance(floating, bool):
+        ck.fail("[root]", "floating", f"must be true or false, given {floating!r}", "floating = true")
+    if floating:
+        for key in ("position", "angle"):
+            if key in root_t:
+                ck.fail("[root]", key, "is given for a floating root, whose position and angle are "
+                        "coordinates (root_x, root_y, root_angle)",
+                        f"remove {key}; pose the start in the problem's [guess] and constraints")
     pos = root_t.get("position", [0.0, 0.0])
     if (not isinstance(pos, list) or len(pos) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pos)):
@@ -238,7 +264,7 @@ def _validate(data: dict, src: str) -> dict:
         points[pname] = (plink, at)
 
     return dict(name=name, gravity=gravity, root=root, root_position=(float(pos[0]), float(pos[1])),
-                root_angle=angle, links=links, points=points, source=src)
+                root_angle=angle, floating=floating, links=links, points=points, source=src)
 
 
 # ---------------------------------------------------------------------------------- derivation
@@ -249,7 +275,7 @@ class _Dynamics:
         import sympy as sp
 
         self.sp = sp
-        joints = m.joint_names
+        joints = m.joint_names  # every coordinate of q, root coordinates first when floating
         self.q = tuple(sp.Symbol(f"q_{j}") for j in joints)
         self.qd = tuple(sp.Symbol(f"qd_{j}") for j in joints)
         self.qdd = tuple(sp.Symbol(f"qdd_{j}") for j in joints)
@@ -271,7 +297,13 @@ class _Dynamics:
         th, om, al, P, V, A = {}, {}, {}, {}, {}, {}
         for n in order:
             l = links[n]
-            if l.parent is None:
+            if l.parent is None and m.floating:
+                x, y, a = (idx[c] for c in ROOT_COORDINATES)
+                th[n], om[n], al[n] = self.q[a], self.qd[a], self.qdd[a]
+                P[n] = sp.Matrix([self.q[x], self.q[y]])
+                V[n] = sp.Matrix([self.qd[x], self.qd[y]])
+                A[n] = sp.Matrix([self.qdd[x], self.qdd[y]])
+            elif l.parent is None:
                 th[n], om[n], al[n] = F(m.root_angle), zero, zero
                 P[n] = sp.Matrix([F(m.root_position[0]), F(m.root_position[1])])
                 V[n] = A[n] = sp.zeros(2, 1)
@@ -326,6 +358,11 @@ class _Dynamics:
             if l.joint is not None:
                 tau[self.idx[l.joint]] = Mo[n]
         root = self.model._root
+        if self.model.floating:
+            # The generalized forces of root_x, root_y, root_angle are the force on the root and
+            # its moment about the root's proximal point: what the environment must supply.
+            for c, v in zip(ROOT_COORDINATES, (S[root][0], S[root][1], Mo[root])):
+                tau[self.idx[c]] = v
         self._tau = sp.Matrix(tau) if tau else sp.zeros(0, 1)
         self._wrench = sp.Matrix([S[root][0], S[root][1], Mo[root]])
 
@@ -351,6 +388,21 @@ class _Dynamics:
             M += self.F(l.mass) * (Jv.T * Jv) + self.F(l.inertia) * (Jw.T * Jw)
         return M
 
+    def momentum(self):
+        """(p_x, p_y, H): linear momentum and angular momentum about the whole-body centre of mass."""
+        sp = self.sp
+        M = sum(self.F(l.mass) for l in self.links.values())
+        p, mc = sp.zeros(2, 1), sp.zeros(2, 1)
+        Ho = sp.S.Zero  # about the origin
+        for name, l in self.links.items():
+            pos, vel, _ = self.com_of(name)
+            m = self.F(l.mass)
+            p += m * vel
+            mc += m * pos
+            Ho += m * (pos[0] * vel[1] - pos[1] * vel[0]) + self.F(l.inertia) * self.om[name]
+        c = mc / M
+        return sp.Matrix([p[0], p[1], Ho - (c[0] * p[1] - c[1] * p[0])])
+
     def energy(self):
         sp = self.sp
         T, U = sp.S.Zero, sp.S.Zero
@@ -368,7 +420,11 @@ class _Point:
 
 
 class Model:
-    """A planar tree of rigid links with one fixed root: its data, SymPy dynamics and compiled functions."""
+    """A planar tree of rigid links, its root fixed or floating: data, SymPy dynamics, compiled functions.
+
+    ``joint_names`` are the names of the coordinates of q, in order (``root_x``, ``root_y``,
+    ``root_angle`` first for a floating root); ``actuated_names`` those with a torque (every joint
+    not declared passive), ``passive_names`` the others."""
 
     def __init__(self, d: dict, path: Path | None):
         self.name: str = d["name"]
@@ -377,15 +433,25 @@ class Model:
         self._root: str = d["root"]
         self.root_position: tuple[float, float] = d["root_position"]
         self.root_angle: float = d["root_angle"]
+        self.floating: bool = d.get("floating", False)
         self.path = path
         self._points = {k: _Point(*v) for k, v in d["points"].items()}
-        self.joint_names = tuple(l.joint for l in self.links if l.parent is not None)
+        joints = tuple(l.joint for l in self.links if l.parent is not None)
+        self.joint_names = (ROOT_COORDINATES if self.floating else ()) + joints
+        passive = {l.joint for l in self.links if l.passive} | (set(ROOT_COORDINATES) if self.floating else set())
+        self.actuated_names = tuple(j for j in self.joint_names if j not in passive)
+        self.passive_names = tuple(j for j in self.joint_names if j in passive)
+        #: index in q of each actuated coordinate (the order of tau)
+        self.actuated_index = tuple(self.joint_names.index(j) for j in self.actuated_names)
+        #: False for the root's translations root_x, root_y (metres), True for the angles
+        self.angular = tuple(j not in ROOT_COORDINATES[:2] for j in self.joint_names)
         self.link_names = tuple(l.name for l in self.links)
         self.point_names = tuple(self._points)
         self.n_dof = len(self.joint_names)
         self.total_mass = float(sum(l.mass for l in self.links))
         content = dict(name=self.name, gravity=self.gravity, root=self._root, root_position=self.root_position,
                        root_angle=self.root_angle, links=[asdict(l) for l in self.links],
+                       **({"floating": True} if self.floating else {}),
                        points={k: [p.link, p.at] for k, p in self._points.items()})
         self.hash = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
         self._dyn: _Dynamics | None = None
@@ -397,6 +463,11 @@ class Model:
     @property
     def root_link(self) -> str:
         return self._root
+
+    @property
+    def underactuated(self) -> bool:
+        """True when some coordinate has no torque (a floating root or a passive joint)."""
+        return bool(self.passive_names)
 
     # ----------------------------------------------------------------------------- SymPy layer
     @property
@@ -438,6 +509,10 @@ class Model:
     def sym_energy(self):
         """(kinetic, potential) energy as SymPy expressions (potential zero at y = 0)."""
         return self.dyn.energy()
+
+    def sym_momentum(self):
+        """(p_x, p_y, H): linear momentum, angular momentum about the centre of mass."""
+        return self.dyn.momentum()
 
     def sym_root_wrench(self):
         """(Fx, Fy, Mz): force the ground exerts on the root, moment about the root's proximal point."""
@@ -487,6 +562,8 @@ class Model:
             build = lambda: list(self.sym_root_wrench())  # noqa: E731
         elif kind == "energy":
             build = lambda: list(self.sym_energy())  # noqa: E731
+        elif kind == "momentum":
+            build = lambda: list(self.sym_momentum())  # noqa: E731
         elif kind == "mass_matrix":
             build = lambda: list(self.sym_mass_matrix())  # noqa: E731
         else:
@@ -531,6 +608,16 @@ class Model:
         v = self.family("energy").value(self._z(q, qd))
         return v[..., 0], v[..., 1]
 
+    def momentum(self, q, qd) -> np.ndarray:
+        """(..., 3): p_x, p_y (kg m/s) and the angular momentum about the centre of mass (kg m^2/s)."""
+        return self.family("momentum", hessian=False).value(self._z(q, qd))
+
+    def point_jacobian(self, name, q) -> np.ndarray:
+        """(..., 2, n): d(position of the point)/dq, from its velocity (linear in q')."""
+        q = np.asarray(q, float)
+        cols = [self.point(name, q, np.broadcast_to(e, q.shape))[1] for e in np.eye(self.n_dof)]
+        return np.stack(cols, axis=-1)
+
     def point(self, name, q, qd=None, qdd=None):
         v = self.family(f"point:{name}").value(self._z(q, qd, qdd))
         if qd is None:
@@ -551,15 +638,20 @@ class Model:
                  f"gravity {self.gravity} m/s^2, total mass {self.total_mass:.6g} kg", "tree:"]
 
         def walk(link, depth):
-            j = "root, fixed" if link.parent is None else f"joint {link.joint}" + (
-                "" if link.at is None else f" at {link.at} m along {link.parent}")
+            if link.parent is None:
+                j = ("root, floating: " + ", ".join(ROOT_COORDINATES) + " (unactuated)") if self.floating else "root, fixed"
+            else:
+                j = f"joint {link.joint}" + ("" if link.at is None else f" at {link.at} m along {link.parent}") + (
+                    ", passive" if link.passive else "")
             lines.append(f"  {'  ' * depth}{link.name} ({j}): length {link.length} m, mass {link.mass} kg, "
                          f"com {link.com} m, inertia {link.inertia} kg m^2")
             for c in kids[link.name]:
                 walk(c, depth + 1)
 
         walk(next(l for l in self.links if l.parent is None), 0)
-        lines.append(f"joints (order of q): {', '.join(self.joint_names)}")
+        lines.append(f"coordinates (order of q): {', '.join(self.joint_names)}")
+        lines.append(f"actuated (order of tau): {', '.join(self.actuated_names) or 'none'}"
+                     + (f"; passive: {', '.join(self.passive_names)}" if self.passive_names else ""))
         pts = ", ".join(f"{k} on {p.link} at {p.at} m" for k, p in self._points.items()) or "none"
         lines.append(f"named points: {pts}")
 

@@ -4,6 +4,7 @@
 
     model = "gymnast.toml"          # path relative to this file
     duration = "$T"                 # seconds; "$name" refers to [parameters]
+    duration = { guess = 1.0, lower = 0.5, upper = 2.0 }   # or free within bounds (collocation)
 
     [parameters]                    # named values; `ocframe solve --set name=value` overrides them
     T = 1.0
@@ -56,7 +57,7 @@ class Problem:
     path: Path
     name: str
     model_path: Path
-    duration: float
+    duration: float  # seconds; with a free duration, its guess
     parameters: dict
     parameterization: PluginSpec
     cost: PluginSpec
@@ -64,6 +65,35 @@ class Problem:
     guess: dict = field(default_factory=dict)
     solver: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
+    duration_bounds: tuple | None = None  # (lower, upper) of a free duration, None when fixed
+
+
+def _duration(value, name):
+    """A fixed duration (a number) or a free one ({ guess, lower, upper }): (guess, bounds)."""
+    def num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if isinstance(value, dict):
+        unknown = sorted(set(value) - {"guess", "lower", "upper"})
+        if unknown:
+            raise OcframeError(f"{name}: duration: unknown key {unknown[0]!r}; a free duration is "
+                               "{ guess = <s>, lower = <s>, upper = <s> }")
+        for key in ("guess", "lower", "upper"):
+            if key not in value or not num(value[key]):
+                raise OcframeError(f"{name}: duration.{key}: expected a number of seconds, given "
+                                   f"{value.get(key)!r}; a free duration is {{ guess = 1.0, lower = 0.5, upper = 2.0 }}")
+        lo, hi, g = float(value["lower"]), float(value["upper"]), float(value["guess"])
+        if lo <= 0:
+            raise OcframeError(f"{name}: duration.lower: expected a positive number of seconds, given {lo!r}; "
+                               "give lower > 0")
+        if not lo <= g <= hi:
+            raise OcframeError(f"{name}: duration: expected lower <= guess <= upper, given lower = {lo}, "
+                               f"guess = {g}, upper = {hi}; fix the bounds or the guess")
+        return g, (lo, hi)
+    if not num(value) or value <= 0:
+        raise OcframeError(f"{name}: duration: expected a positive number of seconds, or a free duration "
+                           f"{{ guess = 1.0, lower = 0.5, upper = 2.0 }}, given {value!r}")
+    return float(value), None
 
 
 def parse_value(text: str):
@@ -167,9 +197,7 @@ def load_problem(path, overrides: dict | None = None) -> Problem:
     model_path = (path.parent / _resolve(data["model"], params, f"{name}: model")).resolve()
     if not model_path.exists():
         raise OcframeError(f"{name}: model: file {model_path} does not exist")
-    duration = _resolve(data.get("duration", None), params, f"{name}: duration")
-    if not isinstance(duration, (int, float)) or isinstance(duration, bool) or duration <= 0:
-        raise OcframeError(f"{name}: duration: expected a positive number of seconds, given {duration!r}")
+    duration, duration_bounds = _duration(_resolve(data.get("duration", None), params, f"{name}: duration"), name)
     constraints = []
     for k, table in enumerate(data.get("constraints", []), start=1):
         where = f"{name}: [[constraints]] #{k}"
@@ -182,7 +210,8 @@ def load_problem(path, overrides: dict | None = None) -> Problem:
         path=path,
         name=data.get("name", path.stem),
         model_path=model_path,
-        duration=float(duration),
+        duration=duration,
+        duration_bounds=duration_bounds,
         parameters=params,
         parameterization=_spec(data["parameterization"], f"{name}: [parameterization]", params),
         cost=_spec(data["cost"], f"{name}: [cost]", params),

@@ -60,23 +60,35 @@ def build(problem: Problem, guess=None) -> Built:
     """The Pyomo model of a problem (see ocframe._transcription for its layout)."""
     t0 = time.perf_counter()
     model = load_model(problem.model_path)
-    ctx = Context(model, problem.duration, parameters=problem.parameters)
+    ctx = Context(model, problem.duration, parameters=problem.parameters,
+                  duration_bounds=problem.duration_bounds)
     ctx.guess = guess if guess is not None else problem.guess
     ctx.problem_dir = problem.path.parent
 
     spec = problem.parameterization
     plugin = _registry.load("parameterizations", spec.plugin)
+    caps = getattr(plugin, "capabilities", frozenset())
+    _check_capabilities(problem, model, caps)
     ctx.plugin = spec.plugin
     tr = _call(plugin.build, ctx, check_options(plugin, spec.options, spec.where), spec.where)
-    add_dynamics(ctx, tr)
-    contributions = {}
+    contributions, forces, force_symbols = {}, [], []
     for k, cspec in enumerate(problem.constraints, start=1):
         cplug = _registry.load("constraints", cspec.plugin)
         ctx.plugin = cspec.plugin
         contrib = _call(cplug.build, ctx, check_options(cplug, cspec.options, cspec.where), cspec.where)
+        if contrib.generalized_force is not None:
+            if "underactuated" not in caps:
+                raise OcframeError(
+                    f"{cspec.where}: [parameterization] {spec.plugin} cannot hold contact forces (it computes "
+                    f"every torque by inverse dynamics); use plugin = \"collocation\" in [parameterization]")
+            forces.append(contrib.generalized_force)
+            force_symbols += [s for aux in contrib.auxiliaries for s in aux.symbols]
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
         fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where)
         contributions[name] = (cspec, contrib, fams)
+    add_dynamics(ctx, tr, forces, force_symbols)
+    if forces:
+        _start_forces(ctx, tr, contributions)
     cost_plugin = _registry.load("costs", problem.cost.plugin)
     ctx.plugin = problem.cost.plugin
     contrib = _call(cost_plugin.build, ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where),
@@ -87,6 +99,56 @@ def build(problem: Problem, guess=None) -> Built:
     drop_unused_jerk(tr)
     set_scaling(tr, ctx)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
+
+
+def _check_capabilities(problem, model, caps):
+    """What a model or problem needs of its parameterization, refused with the fix before building."""
+    name = problem.parameterization.plugin
+    where = f"{problem.path.name}: [parameterization] plugin = {name!r}"
+    if model.underactuated and "underactuated" not in caps:
+        raise OcframeError(
+            f"{where}: the model {Path(problem.model_path).name} has unactuated coordinates "
+            f"({', '.join(model.passive_names)}) whose equations of motion {name} cannot hold between its "
+            f"points (it computes every torque by inverse dynamics); use plugin = \"collocation\"")
+    if problem.duration_bounds is not None and "free-duration" not in caps:
+        raise OcframeError(f"{where}: cannot make the duration free; use plugin = \"collocation\", or give "
+                           "duration as a number of seconds")
+
+
+def _start_forces(ctx, tr, contributions):
+    """Start values of the torques and contact forces: at each point, the least-squares solution
+    of S^T tau + sum J^T F = M q'' + C + G at the guessed motion (what the guess asks of the
+    actuators and the environment together), instead of forces at zero."""
+    import sympy as sp
+
+    model, m = ctx.model, tr.model
+    unknowns, var_of = list(ctx.tau), {}
+    rhs = [sp.S.Zero] * len(ctx.q)
+    for a, j in enumerate(model.actuated_index):
+        rhs[j] = ctx.tau[a]
+    for name, (spec, contrib, fams) in contributions.items():
+        if contrib.generalized_force is None:
+            continue
+        rhs = [r + sp.sympify(g) for r, g in zip(rhs, contrib.generalized_force)]
+        block = m.component(name)
+        for aux in contrib.auxiliaries:
+            unknowns += list(aux.symbols)
+            var_of.update({s: (block.component(f"aux_{aux.name}"), k) for k, s in enumerate(aux.symbols)})
+    A = sp.Matrix(rhs).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
+    fA = sp.lambdify(ctx.q, A, "numpy")
+    pts = np.asarray(tr.sets["dynamics"], int)
+    q, qd, qdd = (np.array([[pyo.value(v[p, j]) for j in range(len(ctx.q))] for p in pts])
+                  for v in (m.q, m.qd, m.qdd))
+    b = model.inverse_dynamics(q, qd, qdd)
+    tau = m.component("tau")
+    for i, p in enumerate(pts):
+        x = np.linalg.lstsq(np.asarray(fA(*q[i]), float), b[i], rcond=None)[0]
+        for a in range(len(ctx.tau)):
+            if tau[p, a].value is not None:
+                tau[p, a].set_value(float(x[a]))
+        for k, s in enumerate(unknowns[len(ctx.tau):]):
+            var, c = var_of[s]
+            var[i, c].set_value(float(x[len(ctx.tau) + k]))
 
 
 class _Interrupt:
@@ -254,11 +316,15 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
     success = status == 0
     mult = np.asarray(info["mult_g"], float)
+    # A free duration's optimum rescales the times of the transcription (laid out at the guess).
+    duration = float(pyo.value(tr.duration_var)) if tr.duration_var is not None else ctx.duration
+    scale = duration / ctx.duration
     multipliers = {}
     for fd, idx, row0 in nlp._families:
         P, m = len(fd.inputs), fd.family.n_out
-        multipliers[fd.qualified_name or fd.name] = {"t": tr.times[fd.points].tolist(), "labels": list(fd.labels),
-                                "values": mult[row0:row0 + P * m].reshape(P, m).tolist()}
+        multipliers[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
+                                                     "labels": list(fd.labels),
+                                                     "values": mult[row0:row0 + P * m].reshape(P, m).tolist()}
     sol = Solution(
         problem=built.problem.name,
         success=success,
@@ -274,8 +340,9 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
         parameterization=dict(tr.info),
         hessian=hessian,
         joint_names=list(model.joint_names),
-        duration=ctx.duration,
-        knots=tr.knots.tolist(),
+        actuated_names=list(model.actuated_names),
+        duration=duration,
+        knots=(np.asarray(tr.knots) * scale).tolist(),
         multipliers=multipliers,
         history=history,
     )
@@ -304,6 +371,14 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
     sol.extra["model_path"] = str(model.path)
+    if built.problem.duration_bounds is not None:
+        sol.extra["duration_bounds"] = list(built.problem.duration_bounds)
+    forces = [f for _, contrib, _ in built.contributions.values() for f in contrib.forces]
+    if forces:
+        sol.extra["contact_forces"] = forces
+    from .physics import physics_report
+
+    sol.extra["physics"] = physics_report(model, traj, list(model.actuated_names), forces)
     for key, spec in built.problem.report.items():
         sol.extra[key] = _reported(built, traj, key, spec)
     return sol
@@ -328,18 +403,29 @@ def path_violations(built, traj):
     """Largest violation of every path-constraint family on the trajectory's grid (50 points per
     subinterval), absolute and relative to max(1, |bound|), and the largest relative violation
     of any family at each grid time (what refinement reads): ``({family: {...}}, rel (len(t),))``."""
+    import sympy as sp
+
     from ._codegen import compile_family
 
     ctx = built.ctx
-    z = np.concatenate([traj["q"], traj["qd"], traj["qdd"], traj["tau"],
-                        traj.get("qddd", np.full_like(traj["q"], np.nan))], axis=1)
+    cols = [traj["q"], traj["qd"], traj["qdd"], np.asarray(traj["tau"]).reshape(len(traj["t"]), -1),
+            traj.get("qddd", np.full_like(traj["q"], np.nan))]
     syms = ctx.q + ctx.qd + ctx.qdd + ctx.tau + ctx.qddd
+    for _, contrib, _ in built.contributions.values():  # labelled auxiliaries: trajectory columns
+        for aux in contrib.auxiliaries:
+            if aux.labels and all(label in traj for label in aux.labels):
+                syms = syms + tuple(aux.symbols)
+                cols.append(np.column_stack([traj[label] for label in aux.labels]))
+    z = np.concatenate(cols, axis=1)
+    known = set(syms) | {ctx.t}
     out, worst_at = {}, []
     for name, (spec, contrib, fams) in built.contributions.items():
         for c in contrib.constraints:
             if c.at != "path":
                 continue
             rows = list(c.exprs)
+            if not set().union(*(sp.sympify(r).free_symbols for r in rows)) <= known:
+                continue  # uses variables that exist only at the points
             fam = compile_family(f"check_{name}_{c.name}", rows, syms, (ctx.t,), hessian=False)
             vals = fam.value(z, np.asarray(traj["t"])[:, None])
             lo = np.broadcast_to(np.asarray(-np.inf if c.lower is None else c.lower, float), (len(rows),))
@@ -358,10 +444,29 @@ def path_violations(built, traj):
 
 def _sample(built, t):
     t = np.asarray(t, float)
-    out = built.transcription.sample(t)
+    tr = built.transcription
+    out = tr.sample(t)
     model = built.ctx.model
     out["t"] = t
-    out["wrench"] = model.root_wrench(out["q"], out["qd"], out["qdd"])
+    if tr.interpolate is None:
+        out["wrench"] = model.root_wrench(out["q"], out["qd"], out["qdd"])
+    else:
+        # Known at the points, like the torques: interpolated as the torques are, so that a
+        # fixed root's wrench and a floating root's contact forces read the same between points.
+        m = tr.model
+        z = [np.array([[pyo.value(v[p, j]) for j in range(len(built.ctx.q))] for p in range(len(tr.times))])
+             for v in (m.q, m.qd, m.qdd)]
+        out["wrench"] = tr.interpolate(model.root_wrench(*z), t)
+    # Auxiliaries a plugin labels (contact forces) through the parameterization's interpolant.
+    for name, (spec, contrib, fams) in built.contributions.items():
+        for aux in contrib.auxiliaries:
+            if not aux.labels or tr.interpolate is None or len(tr.sets[aux.at]) != len(tr.times):
+                continue
+            var = tr.model.component(name).component(f"aux_{aux.name}")
+            vals = np.array([[pyo.value(var[i, k]) for k in range(len(aux.symbols))]
+                             for i in range(len(tr.sets[aux.at]))])
+            cols = tr.interpolate(vals, t)
+            out.update({label: cols[:, k] for k, label in enumerate(aux.labels)})
     return out
 
 
@@ -389,6 +494,7 @@ class Solution:
     duration: float
     knots: list
     multipliers: dict = field(default_factory=dict)
+    actuated_names: list = field(default_factory=list)  # the columns of tau (all of q if empty)
     history: list = field(default_factory=list)
     costs: dict = field(default_factory=dict)
     violations: dict = field(default_factory=dict)
@@ -398,6 +504,10 @@ class Solution:
     def __repr__(self):
         return (f"Solution(success={self.success}, status={self.status} {self.status_msg!r}, "
                 f"J={self.objective:.6g}, iterations={self.iterations}, wall_time={self.wall_time_s:.2f}s)")
+
+    def __post_init__(self):
+        if not self.actuated_names:
+            self.actuated_names = list(self.joint_names)
 
     def _violating_times(self, tol):
         t, rel = self._violation_rows
@@ -456,6 +566,7 @@ class Solution:
             "initial_kinetic_energy": self.initial_kinetic_energy,
             "violations": self.violations,
             "joint_names": self.joint_names,
+            "actuated_names": self.actuated_names,
             "duration": self.duration,
             "knots": self.knots,
             "multipliers": self.multipliers,
@@ -471,7 +582,7 @@ class Solution:
         traj = self.trajectory()
         header, cols = ["t"], [np.asarray(traj["t"])]
         for key in ("q", "qd", "qdd", "tau"):
-            for j, name in enumerate(self.joint_names):
+            for j, name in enumerate(self.actuated_names if key == "tau" else self.joint_names):
                 header.append(f"{key}_{name}")
                 cols.append(np.asarray(traj[key])[:, j])
         for key, arr in traj.items():
@@ -499,14 +610,15 @@ class Solution:
             raise OcframeError(f"{directory}: not a saved solution ({exc.filename} missing)") from None
         known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "eval_time_s",
                  "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
-                 "initial_kinetic_energy", "violations", "joint_names", "duration", "knots",
+                 "initial_kinetic_energy", "violations", "joint_names", "actuated_names", "duration", "knots",
                  "multipliers", "history"}
         sol = cls(problem=d["problem"], success=d["success"], status=d["status_code"],
                   status_msg=d["status"], message=d["message"], iterations=d["iterations"],
                   wall_time_s=d["wall_time_s"], eval_time_s=d["eval_time_s"],
                   build_time_s=d["build_time_s"], objective=d["objective"], parameters=d["parameters"],
                   parameterization=d["parameterization"], hessian=d["hessian"],
-                  joint_names=d["joint_names"], duration=d["duration"], knots=d["knots"],
+                  joint_names=d["joint_names"], actuated_names=d.get("actuated_names", []),
+                  duration=d["duration"], knots=d["knots"],
                   multipliers=d["multipliers"], history=d["history"],
                   violations=d.get("violations", {}),
                   initial_kinetic_energy=d["initial_kinetic_energy"])
@@ -516,7 +628,9 @@ class Solution:
         names = raw.dtype.names
         saved = {"t": raw["t"]}
         for key in ("q", "qd", "qdd", "tau"):
-            saved[key] = np.column_stack([raw[f"{key}_{j}"] for j in sol.joint_names])
+            names_of = sol.actuated_names if key == "tau" else sol.joint_names
+            saved[key] = (np.column_stack([raw[f"{key}_{j}"] for j in names_of]) if names_of
+                          else np.zeros((len(raw["t"]), 0)))
         saved["wrench"] = np.column_stack([raw[f"root_{k}"] for k in ("F_x", "F_y", "M_z")])
         for n in names:
             if n == "t" or n.split("_", 1)[0] in ("q", "qd", "qdd", "tau", "root"):

@@ -7,7 +7,9 @@ linear Expressions of them (the spline's q, q', q'') -- plus named sets of point
 imposed. This module
 then adds, in this order and always under the same component names:
 
-* ``dynamics[i, j]`` -- inverse-dynamics residuals M q'' + C + G - tau = 0 at the "dynamics" points;
+* ``dynamics[i, j]`` -- equations of motion M q'' + C + G - S^T tau - (contact forces) = 0 at the
+  "dynamics" points, one row per coordinate of q (added after the plugins, which may contribute
+  generalized forces; S selects the actuated coordinates);
 * one ``Block`` per constraint plugin, ``c_<k>_<plugin>``, holding its families (and auxiliaries);
 * one ``Block`` ``cost`` holding one ``Expression`` per cost term and the auxiliaries of the cost;
 * the ``Objective`` ``objective`` = sum of coefficient * term;
@@ -44,27 +46,36 @@ class Transcription:
     # Components that only define the jerk (``qddd`` and its linear equations), which ocframe
     # drops when no cost or constraint uses the jerk, so that the NLP does not carry them.
     jerk_components: tuple = ()
+    # interpolate(values (P, k) at every point, t) -> (len(t), k): the parameterization's own
+    # interpolant of pointwise values (collocation: the element's quadratic), used for
+    # auxiliaries reported as trajectory columns (contact forces). None: not offered.
+    interpolate: Callable | None = None
+    # A free duration's Pyomo variable (None when the duration is fixed). ``times`` and ``weights``
+    # are then those of the guessed duration; ocframe scales them by T / T_guess.
+    duration_var: object = None
 
     def point_vars(self, ctx: Context, p: int) -> dict:
-        m, n = self.model, len(ctx.q)
+        m = self.model
         out = {}
-        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.tau),
+        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.component("tau")),
                           (ctx.qddd, m.component("qddd"))):
             if var is None:
                 continue
-            for j in range(n):
+            for j in range(len(syms)):
                 out[syms[j]] = var[p, j]
+        if self.duration_var is not None:
+            out[ctx.duration_symbol] = self.duration_var
         out.update(self.aux.get(p, {}))
         return out
 
 
-def add_pointwise_variables(m, n_points, n_dof, names=("q", "qd", "qdd", "tau")):
-    """q, qd, qdd, tau [p, j]: what every parameterization exposes at its points, as variables
-    (a parameterization may instead define some as linear Pyomo Expressions of its own variables,
-    as the spline does for q, q', q'')."""
-    P, J = range(n_points), range(n_dof)
+def add_pointwise_variables(m, n_points, ctx: Context, names=("q", "qd", "qdd", "tau")):
+    """q, qd, qdd [p, j] (one per coordinate) and tau [p, a] (one per actuated coordinate): what
+    every parameterization exposes at its points, as variables (a parameterization may instead
+    define some as linear Pyomo Expressions of its own variables, as the spline does for q, q', q'')."""
+    P = range(n_points)
     for name in names:
-        m.add_component(name, pyo.Var(P, J, initialize=0.0))
+        m.add_component(name, pyo.Var(P, range(len(ctx.tau) if name == "tau" else len(ctx.q)), initialize=0.0))
 
 
 def _points(tr: Transcription, at: str, who: str):
@@ -75,6 +86,20 @@ def _points(tr: Transcription, at: str, who: str):
 
 def _params(tr, pts):
     return tr.times[pts][:, None]
+
+
+def _free_time(ctx, tr, expr):
+    """With a free duration the parameter t of a point is its time at the guessed duration: the
+    true time is t T / T_guess."""
+    if tr.duration_var is None:  # a fixed duration: the symbol T is a number
+        rep = {ctx.duration_symbol: sp.Float(ctx.duration)}
+    else:
+        rep = {ctx.t: ctx.t * ctx.duration_symbol / ctx.duration}
+    if isinstance(expr, (list, tuple)):
+        return [sp.sympify(e).xreplace(rep) for e in expr]
+    if isinstance(expr, sp.MatrixBase):
+        return expr.xreplace(rep)
+    return sp.sympify(expr).xreplace(rep)
 
 
 def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str):
@@ -93,13 +118,16 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         pts = _points(tr, c.at, f"{who}, constraint {c.name!r}")
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
-            block, c.name, c.exprs, symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
+            block, c.name, _free_time(ctx, tr, c.exprs), symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
             _params(tr, pts), c.lower, c.upper, pts, labels=c.labels))
     terms = []
     for term in contrib.terms:
         pts = _points(tr, "quadrature", who)
         _check_symbols([term.integrand], symbols, tr, ctx, pts, f"{who}, term {term.name!r}")
-        add_integral_family(block, term.name, term.integrand, symbols, lambda p: tr.point_vars(ctx, p),
+        integrand = _free_time(ctx, tr, term.integrand)
+        if tr.duration_var is not None:  # the quadrature weights are those of the guessed duration
+            integrand = integrand * ctx.duration_symbol / ctx.duration
+        add_integral_family(block, term.name, integrand, symbols, lambda p: tr.point_vars(ctx, p),
                             (ctx.t,), _params(tr, pts), tr.weights[pts], pts)
         terms.append((term.coefficient, block.component(term.name)))
     return fams, terms
@@ -124,7 +152,8 @@ def _initialize(var, aux, pts, symbols, ctx, tr):
 
 def _all_symbols(ctx, tr):
     jerk = ctx.qddd if tr.model.component("qddd") is not None else ()
-    return ctx.q + ctx.qd + ctx.qdd + ctx.tau + jerk
+    free = (ctx.duration_symbol,) if tr.duration_var is not None else ()
+    return ctx.q + ctx.qd + ctx.qdd + ctx.tau + jerk + free
 
 
 def _check_symbols(exprs, symbols, tr, ctx, pts, who):
@@ -133,6 +162,7 @@ def _check_symbols(exprs, symbols, tr, ctx, pts, who):
     for e in rows:
         free |= sp.sympify(e).free_symbols
     free.discard(ctx.t)
+    free.discard(ctx.duration_symbol)
     unknown = free - set(symbols)
     if unknown:
         raise OcframeError(f"{who}: uses symbols {sorted(map(str, unknown))} that are not pointwise "
@@ -146,11 +176,24 @@ def _check_symbols(exprs, symbols, tr, ctx, pts, who):
                                f"point t = {tr.times[p]:g}; declare them 'at' the same points")
 
 
-def add_dynamics(ctx: Context, tr: Transcription):
-    residual = ctx.model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
+def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=()):
+    """The equations of motion at the "dynamics" points; ``forces``: the plugins' generalized
+    forces (lists of n expressions). A fully actuated model without forces keeps the residual
+    M q'' + C + G - tau it always had."""
+    model = ctx.model
+    if not model.underactuated and not forces:
+        residual = model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
+    else:
+        rhs = [sp.S.Zero] * len(ctx.q)
+        for a, j in enumerate(model.actuated_index):
+            rhs[j] = ctx.tau[a]
+        for gf in forces:
+            rhs = [r + sp.sympify(g) for r, g in zip(rhs, gf)]
+        residual = model.sym_inverse_dynamics() - sp.Matrix(rhs)
     pts = np.asarray(tr.sets["dynamics"], int)
     return add_constraint_family(
-        tr.model, "dynamics", residual, _all_symbols(ctx, tr), lambda p: tr.point_vars(ctx, p),
+        tr.model, "dynamics", residual if tr.duration_var is None else _free_time(ctx, tr, residual),
+        _all_symbols(ctx, tr) + tuple(force_symbols), lambda p: tr.point_vars(ctx, p),
         (ctx.t,), _params(tr, pts), 0.0, 0.0, pts, labels=ctx.joint_names)
 
 
@@ -188,11 +231,11 @@ def set_scaling(tr: Transcription, ctx: Context):
     suffix = m.component("scaling_factor")
     if suffix is None:
         suffix = m.scaling_factor = pyo.Suffix(direction=pyo.Suffix.EXPORT)
-    pointwise = [m.tau] + [v for v in m.component_objects(pyo.Var, descend_into=True)
-                           if v.local_name.startswith("aux_")]
+    pointwise = [m.tau] if m.component("tau") is not None else []
+    pointwise += [v for v in m.component_objects(pyo.Var, descend_into=True) if v.local_name.startswith("aux_")]
     limits = [abs(b) for lim in ctx.torque_limits.values() for b in lim]
     for var in pointwise:
-        if var is m.tau and limits:
+        if var.local_name == "tau" and limits:
             typical = max(limits)
         else:
             typical = max((abs(vd.value or 0.0) for vd in var.values()), default=1.0)

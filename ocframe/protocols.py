@@ -29,6 +29,7 @@ plugin and option) for bad options; ocframe adds the problem file and key.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -36,7 +37,7 @@ import sympy as sp
 
 from ._errors import OcframeError
 
-AT = ("path", "initial", "final", "quadrature", "knots", "all")
+AT = ("path", "initial", "final", "quadrature", "knots", "all", "dynamics")
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,10 @@ class Auxiliary:
     upper: float | None = None
     init: float = 0.0
     at: str = "quadrature"
+    # Names of the symbols as columns of trajectory.csv (e.g. contact forces F_x_O1): ocframe then
+    # interpolates them over the solution's grid with the parameterization's own interpolant.
+    # Needs ``at = "dynamics"`` (every point of the parameterization).
+    labels: tuple = ()
 
 
 @dataclass
@@ -124,16 +129,29 @@ class Contribution:
     # Called with a trajectory dict (t, q, qd, qdd, tau, wrench arrays); returns extra columns
     # {name: array (len(t),)} for trajectory.csv and plots (e.g. the contact forces).
     columns: Callable | None = None
+    # Forces the environment exerts, as n expressions (one per coordinate of q) added to the
+    # right-hand side of the equations of motion: M q'' + C + G = S^T tau + sum of these. A contact
+    # force F at point P gives J_P(q)^T F (``ctx.generalized_force``). Its variables are
+    # auxiliaries ``at = "dynamics"``.
+    generalized_force: Sequence | None = None
+    # What ``ocframe.physics`` needs to recompute the generalized force from the saved trajectory:
+    # [{"point": name, "columns": [F_x column, F_y column]}], written to solution.json.
+    forces: list = field(default_factory=list)
 
 
 class Context:
     """What a plugin sees of the problem being built. Created by ocframe, one per problem."""
 
-    def __init__(self, model, duration, plugin="", torque_limits=None, parameters=None):
+    def __init__(self, model, duration, plugin="", torque_limits=None, parameters=None, duration_bounds=None):
         self.model = model
+        # The duration in seconds; with a free duration, its guess (and duration_bounds its bounds).
         self.duration = float(duration)
+        self.duration_bounds = tuple(duration_bounds) if duration_bounds is not None else None
+        #: the duration as a pointwise symbol (a free duration's variable), for parameterizations
+        self.duration_symbol = sp.Symbol("T_duration")
         self.q, self.qd, self.qdd = tuple(model.q), tuple(model.qd), tuple(model.qdd)
-        self.tau = tuple(sp.Symbol(f"tau_{j}") for j in model.joint_names)
+        # One torque per actuated coordinate: passive joints and a floating root's coordinates have none.
+        self.tau = tuple(sp.Symbol(f"tau_{j}") for j in model.actuated_names)
         self.qddd = tuple(sp.Symbol(f"qddd_{j}") for j in model.joint_names)
         self.t = sp.Symbol("t")
         self.plugin = plugin
@@ -146,7 +164,35 @@ class Context:
     # -- symbols ---------------------------------------------------------------------------------
     @property
     def joint_names(self):
+        """Names of the coordinates of q (with root_x, root_y, root_angle first for a floating root)."""
         return tuple(self.model.joint_names)
+
+    @property
+    def actuated_names(self):
+        """Names of the actuated coordinates, the order of ``ctx.tau``."""
+        return tuple(self.model.actuated_names)
+
+    def actuated(self, name, option="joints") -> int:
+        """Index in ``ctx.tau`` of an actuated joint, or an error naming passive joints as such."""
+        if name in self.model.passive_names:
+            raise self.error(option, f"joint {name!r} is passive (no torque); the actuated joints are "
+                                     f"{', '.join(self.actuated_names)}")
+        if name not in self.actuated_names:
+            raise self.error(option, f"unknown joint {name!r}; the actuated joints are "
+                                     f"{', '.join(self.actuated_names)}")
+        return self.actuated_names.index(name)
+
+    def angle_scale(self, unit):
+        """Per coordinate of q, the factor from ``unit`` ("deg" or "rad") to SI: degrees apply to
+        the angles only, a floating root's root_x and root_y stay in metres."""
+        f = math.pi / 180 if unit == "deg" else 1.0
+        return [f if a else 1.0 for a in self.model.angular]
+
+    def generalized_force(self, point, force, option="point"):
+        """J_P(q)^T F: the n generalized forces of a force F = (F_x, F_y) (SymPy) acting at a point."""
+        pos = self.point(point, option)[0]
+        J = pos.jacobian(sp.Matrix(self.q))
+        return list(J.T * sp.Matrix(force))
 
     def joint(self, name, option="joints") -> int:
         """Index of a joint by name, or an error naming the plugin, option and the joints."""

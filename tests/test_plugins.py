@@ -173,7 +173,7 @@ def test_tutorial_plugin_option_errors(minjerk_installed, tmp_path):
 # ---- (b) registry errors --------------------------------------------------------------------------
 def test_unknown_name_lists_the_available_ones():
     with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-snap'; available: "
-                                          r"energetic, (min-jerk, )?mixed, sthenic"):
+                                          r"energetic, (min-jerk, )?minimum-time, mixed, sthenic"):
         _registry.load("costs", "min-snap")
     with pytest.raises(PluginError, match=r"unknown plugin group 'cost'; the groups are costs, constraints"):
         _registry.available("cost")
@@ -278,13 +278,13 @@ def _with_constraint(tmp_path, table: str) -> Path:
     ('plugin = "joint-range"\nranges = { swing = [90.0, 0.0] }',
      r"option 'ranges\.swing': expected a pair \[lower, upper\] with lower <= upper"),
     ('plugin = "torque-bounds"\nlower = [-1.0, -2.0]\nupper = 1.0',
-     r"plugin 'torque-bounds', option 'lower': expected a number or 1 numbers \(one per joint: swing\), given 2"),
+     r"plugin 'torque-bounds', option 'lower': expected a number or 1 numbers, one per actuated joint \(swing\); given 2"),
     ('plugin = "torque-bounds"\nlower = 2.0\nupper = 1.0',
      r"plugin 'torque-bounds', option 'lower': joint swing: lower bound 2\.0 above upper bound 1\.0"),
     ('plugin = "ground-clearance"\nat = "middle"',
      r"plugin 'ground-clearance', option 'at': expected one of 'path', 'all', 'knots', given 'middle'"),
     ('plugin = "energetic"',
-     r"no ocframe\.constraints plugin named 'energetic'; available: final-state, ground-clearance"),
+     r"no ocframe\.constraints plugin named 'energetic'; available: contact, final-state, ground-clearance"),
     # unknown joints and points: the known ones are listed
     ('plugin = "joint-range"\nranges = { knee = [0.0, 90.0] }',
      r"plugin 'joint-range', option 'ranges': unknown joint 'knee'; the joints are swing"),

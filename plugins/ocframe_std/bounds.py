@@ -6,36 +6,53 @@ import math
 from ocframe.protocols import Contribution, Option, Plugin, PointwiseConstraint
 
 
-def _per_joint(ctx, opts, key):
+def _per_joint(ctx, opts, key, default):
+    """One bound per actuated joint, from a number, a list (in the order of the actuated joints) or
+    a table joint = value (joints not named get ``default``)."""
     v = opts[key]
     n = len(ctx.tau)
-    if isinstance(v, float):
-        return [v] * n
+    names = ctx.actuated_names
+    passive = (f"; {', '.join(ctx.model.passive_names)} "
+               f"{'is' if len(ctx.model.passive_names) == 1 else 'are'} passive (no torque)"
+               if ctx.model.passive_names else "")
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return [float(v)] * n
+    if isinstance(v, dict):
+        out = [default] * n
+        for name, x in v.items():
+            out[ctx.actuated(name, key)] = x
+        v = out
+    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise ctx.error(key, f"expected a number, a list or a table joint = number, given {v!r}")
     if len(v) != n:
-        raise ctx.error(key, f"expected a number or {n} numbers (one per joint: "
-                             f"{', '.join(ctx.joint_names)}), given {len(v)} numbers")
-    return v
+        raise ctx.error(key, f"expected a number or {n} numbers, one per actuated joint "
+                             f"({', '.join(names)}){passive}; given {len(v)} numbers")
+    return [float(x) for x in v]
 
 
 def build_torque(ctx, opts):
-    lo, hi = _per_joint(ctx, opts, "lower"), _per_joint(ctx, opts, "upper")
-    for j, a, b in zip(ctx.joint_names, lo, hi):
+    lo, hi = _per_joint(ctx, opts, "lower", -math.inf), _per_joint(ctx, opts, "upper", math.inf)
+    if not ctx.tau:
+        raise ctx.error("lower", "the model has no actuated joint: there is no torque to bound")
+    for j, a, b in zip(ctx.actuated_names, lo, hi):
         if a > b:
             raise ctx.error("lower", f"joint {j}: lower bound {a} above upper bound {b}")
     # Publish the actuator limits for the plugins built after the constraints (the cost: the
     # sthenic criterion's normalized weights); the first finite torque-bounds table wins.
     if not ctx.torque_limits and all(math.isfinite(v) for v in lo + hi):
-        ctx.torque_limits = {j: (a, b) for j, a, b in zip(ctx.joint_names, lo, hi)}
+        ctx.torque_limits = {j: (a, b) for j, a, b in zip(ctx.actuated_names, lo, hi)}
     return Contribution(constraints=[PointwiseConstraint("tau", list(ctx.tau), lo, hi, at=opts["at"],
-                                                         labels=ctx.joint_names)])
+                                                         labels=ctx.actuated_names)])
 
 
 torque_bounds = Plugin(
     name="torque-bounds",
     description="tau_min <= tau_i <= tau_max per joint, at the path points (paper eq. 5)",
     options={
-        "lower": Option(-math.inf, "lower bound per joint (number or list)", unit="N m", kind="floats"),
-        "upper": Option(math.inf, "upper bound per joint (number or list)", unit="N m", kind="floats"),
+        "lower": Option(-math.inf, "lower bound per actuated joint (number, list, or table joint = number)",
+                        unit="N m"),
+        "upper": Option(math.inf, "upper bound per actuated joint (number, list, or table joint = number)",
+                        unit="N m"),
         "at": Option("path", "where: path, all, knots", kind="str", choices=("path", "all", "knots")),
     },
     build=build_torque,
@@ -43,13 +60,13 @@ torque_bounds = Plugin(
 
 
 def build_range(ctx, opts):
-    scale = math.pi / 180 if opts["unit"] == "deg" else 1.0
+    scales = ctx.angle_scale(opts["unit"])
     rows, lo, hi, labels = [], [], [], []
     for name, pair in opts["ranges"].items():
         j = ctx.joint(name, "ranges")
         rows.append(ctx.q[j])
-        lo.append(pair[0] * scale)
-        hi.append(pair[1] * scale)
+        lo.append(pair[0] * scales[j])
+        hi.append(pair[1] * scales[j])
         labels.append(name)
     if not rows:
         raise ctx.error("ranges", "expected at least one joint = [lower, upper]")
@@ -61,7 +78,8 @@ joint_range = Plugin(
     description="q_min <= q_j <= q_max for the listed joints, at the path points (paper eq. 33)",
     options={
         "ranges": Option({}, "table joint = [lower, upper]", kind="pairs"),
-        "unit": Option("deg", "unit of the ranges: 'deg' or 'rad'", kind="str", choices=("deg", "rad")),
+        "unit": Option("deg", "unit of the angle ranges: 'deg' or 'rad' (root_x, root_y: always m)", kind="str",
+                       choices=("deg", "rad")),
         "at": Option("path", "where: path, all, knots", kind="str", choices=("path", "all", "knots")),
     },
     build=build_range,

@@ -1,4 +1,24 @@
-"""Unilateral contact of the root link with flat ground (paper eq. 35).
+"""Contacts: ``contact`` holds named points to the environment with the contact forces as
+variables; ``unilateral-contact`` reads the root wrench of a fixed root (paper eq. 35).
+
+``contact`` -- each listed point is held one of three ways:
+
+* ``hold = "fixed"``: at ``position = [x, y]`` (or, without it, wherever it is at t = 0) and at
+  rest; force (F_x, F_y) -- a hand on the bar, a foot that sticks to the floor;
+* ``hold = "ground"``: on the ground line y = ``height``, at rest where it touches; force (F_x, F_y);
+* ``hold = "normal"``: on the ground line in the normal direction only (it may slide), normal
+  force F_y only -- the second support of a body another point of which is already held (the
+  finger tip A0 beside the wrist O1).
+
+The forces enter the equations of motion as J_P(q)^T F. A component held at a given value is held
+at every point of the parameterization, its velocity and acceleration at t = 0; a component held
+where it starts has its velocity held at every point and its acceleration at t = 0 (holding more
+would repeat the same condition and break Ipopt's constraint qualification). ``unilateral``
+bounds every normal force F_y >= 0; ``friction = f`` bounds the resultant tangential force of the
+contact by the resultant normal force, |sum F_x| <= f sum F_y (one friction cone for the body the
+points belong to). Columns ``F_x_<point>``, ``F_y_<point>`` go to trajectory.csv.
+
+``unilateral-contact`` (root wrench, fixed root):
 
 Two support points on the root link share the vertical load: N_1 + N_2 = F_y and
 (x_1 - x_O) N_1 + (x_2 - x_O) N_2 = M_z, with (F_x, F_y, M_z) the root wrench about the root joint
@@ -8,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.protocols import Contribution, Option, Plugin, PointwiseConstraint
+from ocframe.protocols import REQUIRED, Auxiliary, Contribution, Option, Plugin, PointwiseConstraint
 
 
 def _supports(ctx, opts):
@@ -27,6 +47,105 @@ def _supports(ctx, opts):
     return names, xs
 
 
+_HOLDS = ("fixed", "ground", "normal")
+
+
+def build_contact(ctx, opts):
+    spec = opts["points"]
+    if not spec:
+        raise ctx.error("points", 'expected at least one point, e.g. points = { O1 = { hold = "fixed" } }')
+    held, exprs_pos, exprs_vel, exprs_acc = [], [], [], []
+    syms, labels, normals, tangentials = [], [], [], []
+    gen = [0] * len(ctx.q)
+    forces = []
+    for name, table in spec.items():
+        if isinstance(table, str):
+            table = {"hold": table}
+        if not isinstance(table, dict):
+            raise ctx.error(f"points.{name}", f'expected a table {{ hold = "fixed" | "ground" | "normal", '
+                                              f'position = [x, y] }}, given {table!r}')
+        unknown = sorted(set(table) - {"hold", "position"})
+        if unknown:
+            raise ctx.error(f"points.{name}", f"unknown key {unknown[0]!r}; the keys are hold and position")
+        hold = table.get("hold", "fixed")
+        if hold not in _HOLDS:
+            raise ctx.error(f"points.{name}.hold", f"expected one of {', '.join(_HOLDS)}, given {hold!r}")
+        pos, vel, acc = ctx.point(name, "points")
+        if not (pos.free_symbols & set(ctx.q)):
+            raise ctx.error("points", f"point {name!r} does not move (it lies on a fixed root): a fixed "
+                                      "root's contact is the unilateral-contact plugin")
+        position = table.get("position")
+        if position is not None:
+            if hold != "fixed":
+                raise ctx.error(f"points.{name}.position", f"is for hold = \"fixed\"; hold = {hold!r} "
+                                                           "puts the point on the ground line (option height)")
+            if not (isinstance(position, list) and len(position) == 2
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in position)):
+                raise ctx.error(f"points.{name}.position", f"expected [x, y] in m, given {position!r}")
+        axes = (0, 1) if hold in ("fixed", "ground") else (1,)
+        target = {0: None, 1: None}
+        if hold == "fixed" and position is not None:
+            target = {0: float(position[0]), 1: float(position[1])}
+        elif hold in ("ground", "normal"):
+            target[1] = opts["height"]
+        f = ctx.symbols(f"F_{name}_", len(axes))
+        F = [0, 0]
+        for a, s in zip(axes, f):
+            F[a] = s
+            labels.append(f"F_{'xy'[a]}_{name}")
+            held.append((a, target[a], pos, vel, acc, f"{name}.{'xy'[a]}"))
+        syms += list(f)
+        normals.append(F[1])
+        if 0 in axes:
+            tangentials.append(F[0])
+        gen = [g + e for g, e in zip(gen, ctx.generalized_force(name, F, "points"))]
+        forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"]})
+    cons = []
+    at_value = [(pos[a], t) for a, t, pos, vel, acc, lab in held if t is not None]
+    rest = [(vel[a], lab) for a, t, pos, vel, acc, lab in held if t is None]
+    if at_value:
+        cons.append(PointwiseConstraint("position", [e for e, _ in at_value], [t for _, t in at_value],
+                                        [t for _, t in at_value], at="dynamics",
+                                        labels=[lab for a, t, p, v, c, lab in held if t is not None]))
+    if rest:
+        cons.append(PointwiseConstraint("rest", [e for e, _ in rest], 0.0, 0.0, at="dynamics",
+                                        labels=[lab for _, lab in rest]))
+    init_v = [vel[a] for a, t, pos, vel, acc, lab in held if t is not None]
+    if init_v:
+        cons.append(PointwiseConstraint("velocity0", init_v, 0.0, 0.0, at="initial",
+                                        labels=[lab for a, t, p, v, c, lab in held if t is not None]))
+    cons.append(PointwiseConstraint("acceleration0", [acc[a] for a, t, pos, vel, acc, lab in held], 0.0, 0.0,
+                                    at="initial", labels=[lab for *_, lab in held]))
+    if opts["unilateral"]:
+        cons.append(PointwiseConstraint("normal", normals, 0.0, None, at=opts["at"],
+                                        labels=[f"F_y_{n}" for n in spec]))
+    if opts["friction"] is not None:
+        fr = opts["friction"]
+        if fr < 0:
+            raise ctx.error("friction", f"expected a coefficient >= 0, given {fr}")
+        N, T = sum(normals), sum(tangentials)
+        cons.append(PointwiseConstraint("friction", [fr * N - T, fr * N + T], 0.0, None, at=opts["at"],
+                                        labels=["friction+", "friction-"]))
+    aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
+    return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
+
+
+contact = Plugin(
+    name="contact",
+    description="Named points held to the environment (fixed, on the ground), contact forces as variables",
+    options={
+        "points": Option(REQUIRED, 'table point = { hold = "fixed" | "ground" | "normal", position = [x, y] }',
+                         kind="table"),
+        "unilateral": Option(False, "normal forces F_y >= 0 (the point may only push on the ground)", kind="bool"),
+        "friction": Option(None, "Coulomb coefficient f: |sum F_x| <= f sum F_y (none: no bound)", kind="float"),
+        "height": Option(0.0, "height of the ground line for hold = ground and normal", unit="m", kind="float"),
+        "at": Option("path", "where the unilateral and friction bounds apply: path, all, knots",
+                     kind="str", choices=("path", "all", "knots")),
+    },
+    build=build_contact,
+)
+
+
 def forces(Fx, Fy, Mz, xs):
     """(N_1, N_2, T_x) from the root wrench; works on SymPy and NumPy alike."""
     x1, x2 = xs
@@ -35,6 +154,9 @@ def forces(Fx, Fy, Mz, xs):
 
 
 def build(ctx, opts):
+    if ctx.model.floating:
+        raise ctx.error("supports", "the root floats: hold its contact points with the contact plugin "
+                                    "(plugin = \"contact\") instead")
     names, xs = _supports(ctx, opts)
     Fx, Fy, Mz = ctx.root_wrench()
     n1, n2, tx = forces(Fx, Fy, Mz, xs)

@@ -19,23 +19,29 @@ def xi(ctx, opts):
     if isinstance(v, float):
         return [v] * n
     if len(v) != n:
-        raise ctx.error("xi", f"expected a number or {n} numbers (one per joint), given {len(v)}")
+        raise ctx.error("xi", f"expected a number or {n} numbers (one per actuated joint: "
+                              f"{', '.join(ctx.actuated_names)}), given {len(v)}")
     return v
 
 
-def dense_work(sol, traj, weights):
+def dense_work(sol, traj, weights, actuated=None):
     """Exact integral of sum xi |q' tau| on the trajectory's grid (trapezoid, with the kinks of |.|
-    resolved by the grid of 50 points per subinterval)."""
-    power = np.abs(np.asarray(traj["qd"]) * np.asarray(traj["tau"])) @ np.asarray(weights)
+    resolved by the grid of 50 points per subinterval); ``actuated``: the columns of q' that
+    the torques drive (all when None)."""
+    qd = np.asarray(traj["qd"])
+    if actuated is not None:
+        qd = qd[:, list(actuated)]
+    power = np.abs(qd * np.asarray(traj["tau"])) @ np.asarray(weights)
     return float(np.trapezoid(power, traj["t"]))
 
 
 def build(ctx, opts):
     w = xi(ctx, opts)
-    powers = [a * b for a, b in zip(ctx.qd, ctx.tau)]
+    act = ctx.model.actuated_index
+    powers = [ctx.qd[j] * tau for j, tau in zip(act, ctx.tau)]
 
     def report(sol, traj):
-        out = {"J_e": dense_work(sol, traj, w)}
+        out = {"J_e": dense_work(sol, traj, w, act)}
         if "J_e" in sol.costs:
             out["J_e_quadrature"] = sol.costs["J_e"]
         return out
@@ -51,7 +57,7 @@ def build(ctx, opts):
         Auxiliary("p_minus", minus, lower=0.0, init=sp.Matrix([sp.Max(-p, 0) for p in powers])),
     ]
     split = PointwiseConstraint("split", [a - b - p for a, b, p in zip(plus, minus, powers)],
-                                0.0, 0.0, at="quadrature", labels=ctx.joint_names)
+                                0.0, 0.0, at="quadrature", labels=ctx.actuated_names)
     integrand = sum(wi * (a + b) for wi, a, b in zip(w, plus, minus))
     return Contribution(terms=[Integral("J_e", integrand)], constraints=[split],
                         auxiliaries=aux, report=report)

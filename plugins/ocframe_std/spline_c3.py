@@ -81,7 +81,7 @@ def build(ctx, opts):
         d4 = bs.derivative(4)(T - 0.5 * T / N)  # 4th derivative on the last piece
         m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
             float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
-    add_pointwise_variables(m, P, n, names=("tau",))
+    add_pointwise_variables(m, P, ctx, names=("tau",))
     for d, name in enumerate(("q", "qd", "qdd", "qddd")):
         Bd = basis[d]
 

@@ -2,15 +2,15 @@
 accelerations fixed per joint, or bounded. Omitted quantities are free."""
 from __future__ import annotations
 
-import math
-
 from ocframe.protocols import Contribution, Option, Plugin, PointwiseConstraint
 
 
 def _build(at):
     def build(ctx, opts):
-        scale = math.pi / 180 if opts["unit"] == "deg" else 1.0
-        n = len(ctx.q)
+        scales = ctx.angle_scale(opts["unit"])
+        names = list(ctx.joint_names) if opts["joints"] is None else opts["joints"]
+        idx = [ctx.joint(name, "joints") for name in names]
+        n = len(idx)
         out = []
         for key, syms in (("q", ctx.q), ("qd", ctx.qd), ("qdd", ctx.qdd)):
             v = opts[key]
@@ -18,17 +18,17 @@ def _build(at):
                 continue
             vals = [v] * n if isinstance(v, float) else v
             if len(vals) != n:
-                raise ctx.error(key, f"expected a number or {n} numbers (one per joint: "
-                                     f"{', '.join(ctx.joint_names)}), given {len(vals)}")
-            vals = [x * scale for x in vals]
-            out.append(PointwiseConstraint(key, list(syms), vals, vals, at=at, labels=ctx.joint_names))
+                raise ctx.error(key, f"expected a number or {n} numbers (one per coordinate of 'joints': "
+                                     f"{', '.join(names)}), given {len(vals)}")
+            vals = [x * scales[j] for x, j in zip(vals, idx)]
+            out.append(PointwiseConstraint(key, [syms[j] for j in idx], vals, vals, at=at, labels=names))
         for key, syms in (("q_range", ctx.q), ("qd_range", ctx.qd)):
             rows, lo, hi, labels = [], [], [], []
             for name, (a, b) in opts[key].items():
                 j = ctx.joint(name, key)
                 rows.append(syms[j])
-                lo.append(a * scale)
-                hi.append(b * scale)
+                lo.append(a * scales[j])
+                hi.append(b * scales[j])
                 labels.append(name)
             if rows:
                 out.append(PointwiseConstraint(key, rows, lo, hi, at=at, labels=labels))
@@ -46,7 +46,10 @@ def _options(when):
         "qdd": Option(None, f"joint accelerations at {when}", unit="unit/s^2", kind="floats"),
         "q_range": Option({}, f"table joint = [lower, upper] at {when}", kind="pairs"),
         "qd_range": Option({}, f"table joint = [lower, upper] of velocities at {when}", kind="pairs"),
-        "unit": Option("rad", "angle unit of all values: 'rad' or 'deg'", kind="str", choices=("rad", "deg")),
+        "joints": Option(None, "the coordinates q, qd, qdd list values for (default: all of q, in order)",
+                         kind="names"),
+        "unit": Option("rad", "unit of the angles: 'rad' or 'deg' (a floating root's root_x, root_y: always m)",
+                       kind="str", choices=("rad", "deg")),
     }
 
 

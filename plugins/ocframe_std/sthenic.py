@@ -13,12 +13,13 @@ def weights(ctx, opts):
             raise ctx.error("weights", "'normalized' needs torque limits: add a torque-bounds constraint "
                                        "with lower and upper per joint, or give the weights as numbers")
         return [opts["S"] / max(abs(ctx.torque_limits[j][0]), abs(ctx.torque_limits[j][1])) ** 2
-                for j in ctx.joint_names]
+                for j in ctx.actuated_names]
     if isinstance(w, (int, float)) and not isinstance(w, bool):
         return [float(w)] * n
     if isinstance(w, list) and len(w) == n and all(isinstance(v, (int, float)) for v in w):
         return [float(v) for v in w]
-    raise ctx.error("weights", f"expected \"normalized\", a number, or {n} numbers (one per joint), given {w!r}")
+    raise ctx.error("weights", f"expected \"normalized\", a number, or {n} numbers (one per actuated joint: "
+                               f"{', '.join(ctx.actuated_names)}), given {w!r}")
 
 
 def integrand(ctx, opts):

@@ -1,0 +1,109 @@
+"""Physics checks of a trajectory: what the equations of motion and the conservation laws say of it.
+
+``physics_report(model, traj, actuated, forces)`` works on any time grid of a solution (ocframe
+runs it on the saved grid, 50 points per subinterval, and writes it to ``solution.json`` under
+``physics``; the ``physics`` checker recomputes it from the saved files). It reports:
+
+* ``eom_residual``: the largest |M q'' + C + G - S^T tau - sum J_P^T F_P| over the grid and the
+  coordinates, in N m (N for a floating root's root_x, root_y), where and when, and relative to
+  the largest generalized force max(1, |M q'' + C + G|). A parameterization that holds the
+  equations only at its points (collocation) shows here what it leaves between them.
+* ``flight``: for a floating root, every stretch of the grid where no contact force acts (all
+  forces below 1e-6 of the body weight), at least three grid points long. There the angular
+  momentum about the centre of mass H must stay constant and the centre of mass must follow the
+  ballistic path of its initial position and velocity. ``angular_momentum.relative_drift`` is
+  (max H - min H) / max |H| over the stretch (0 when H is 0 throughout); ``com.relative_deviation``
+  is the largest distance from the ballistic path divided by the largest distance the centre of
+  mass travels from its start over the stretch.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["physics_report", "residual"]
+
+
+def _forces_of(model, traj, forces):
+    """The generalized force (len(t), n) of the listed contact forces, and their summed magnitude."""
+    q = np.asarray(traj["q"], float)
+    Q = np.zeros_like(q)
+    mag = np.zeros(len(q))
+    for f in forces:
+        F = np.stack([np.zeros(len(q)) if c is None else np.asarray(traj[c], float)
+                      for c in f["columns"]], axis=-1)  # (len(t), 2); None: a component not held
+        J = model.point_jacobian(f["point"], q)  # (len(t), 2, n)
+        Q += np.einsum("tk,tkn->tn", F, J)
+        mag += np.linalg.norm(F, axis=-1)
+    return Q, mag
+
+
+def residual(model, traj, actuated, forces=()):
+    """(len(t), n) residual of the equations of motion and (len(t), n) generalized forces M q'' + C + G."""
+    q, qd, qdd = (np.asarray(traj[k], float) for k in ("q", "qd", "qdd"))
+    gen = model.inverse_dynamics(q, qd, qdd)
+    rhs, _ = _forces_of(model, traj, forces)
+    tau = np.asarray(traj["tau"], float).reshape(len(q), -1)
+    for a, name in enumerate(actuated):
+        rhs[:, model.joint_names.index(name)] += tau[:, a]
+    return gen - rhs, gen
+
+
+def _stretches(mask, minimum=3):
+    out, start = [], None
+    for i, m in enumerate(list(mask) + [False]):
+        if m and start is None:
+            start = i
+        elif not m and start is not None:
+            if i - start >= minimum:
+                out.append((start, i))
+            start = None
+    return out
+
+
+def physics_report(model, traj, actuated, forces=()) -> dict:
+    t = np.asarray(traj["t"], float)
+    res, gen = residual(model, traj, actuated, forces)
+    i, j = np.unravel_index(np.argmax(np.abs(res)), res.shape) if res.size else (0, 0)
+    worst = float(np.abs(res).max()) if res.size else 0.0
+    name = model.joint_names[j] if res.size else ""
+    report = {"eom_residual": {
+        "max": worst, "unit": "N" if name in ("root_x", "root_y") else "N m", "coordinate": name,
+        "t": float(t[i]) if len(t) else 0.0,
+        "relative": worst / max(1.0, float(np.abs(gen).max()) if gen.size else 1.0),
+        "per_coordinate": {c: float(np.abs(res[:, k]).max()) for k, c in enumerate(model.joint_names)},
+    }, "flight": []}
+    if not model.floating:
+        return report
+    _, mag = _forces_of(model, traj, forces)
+    weight = model.total_mass * max(model.gravity, 1e-12)
+    q, qd = np.asarray(traj["q"], float), np.asarray(traj["qd"], float)
+    for a, b in _stretches(mag <= 1e-6 * weight):
+        H = model.momentum(q[a:b], qd[a:b])[:, 2]
+        c, v = model.point("com", q[a:b], qd[a:b])
+        tau_t = (t[a:b] - t[a])[:, None]
+        ballistic = c[0] + v[0] * tau_t + 0.5 * np.array([0.0, -model.gravity]) * tau_t ** 2
+        dev = np.linalg.norm(c - ballistic, axis=1)
+        travel = np.linalg.norm(c - c[0], axis=1).max()
+        hmax = float(np.abs(H).max())
+        report["flight"].append({
+            "t0": float(t[a]), "t1": float(t[b - 1]), "points": int(b - a),
+            "angular_momentum": {"mean": float(H.mean()), "drift": float(H.max() - H.min()),
+                                 "relative_drift": float((H.max() - H.min()) / hmax) if hmax > 0 else 0.0,
+                                 "unit": "kg m^2/s"},
+            "com": {"max_deviation": float(dev.max()),
+                    "relative_deviation": float(dev.max() / travel) if travel > 0 else 0.0, "unit": "m"},
+        })
+    return report
+
+
+def summary_lines(report) -> list[str]:
+    """The report in a few lines for a terminal."""
+    r = report["eom_residual"]
+    lines = [f"equations of motion: largest residual {r['max']:.3g} {r['unit']} ({r['coordinate']}, "
+             f"t = {r['t']:.4g} s), {r['relative']:.2e} relative"]
+    for f in report.get("flight", []):
+        h, c = f["angular_momentum"], f["com"]
+        lines.append(f"flight {f['t0']:.4g}-{f['t1']:.4g} s: angular momentum {h['mean']:.4g} {h['unit']}, "
+                     f"drift {h['relative_drift']:.2e} relative; centre of mass off the ballistic path by "
+                     f"{c['max_deviation']:.3g} m ({c['relative_deviation']:.2e} relative)")
+    return lines

@@ -22,6 +22,12 @@ def _pct(x):
 
 
 def _table(name, result, out):
+    if isinstance(result, dict) and "eom_residual" in result:
+        from .physics import summary_lines
+
+        for line in summary_lines(result):
+            print(f"  {line}", file=out)
+        return
     joints = result.get("joints") if isinstance(result, dict) else None
     if not isinstance(joints, dict) or not all(isinstance(v, dict) and "fractions" in v for v in joints.values()):
         print(json.dumps(_jsonable(result), indent=1)[:2000], file=out)

@@ -57,6 +57,9 @@ def _print_solution(sol, out):
     print(f"status: {sol.status_msg} (Ipopt code {sol.status}); success: {sol.success}")
     print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
           f"build {sol.build_time_s:.2f} s)")
+    if sol.extra.get("duration_bounds"):
+        lo, hi = sol.extra["duration_bounds"]
+        print(f"  {'duration':<16} {sol.duration:.6g} s (free in [{lo:g}, {hi:g}])")
     for k, v in sol.costs.items():
         print(f"  {k:<16} {v:.6g}")
     print(f"  {'initial KE':<16} {sol.initial_kinetic_energy:.6g} J")
@@ -66,6 +69,11 @@ def _print_solution(sol, out):
     if sol.violations:
         worst = max(sol.violations.items(), key=lambda kv: kv[1]["relative"])
         print(f"  largest dense-grid violation: {worst[0]} {worst[1]['relative']:.2e} (relative)")
+    if isinstance(sol.extra.get("physics"), dict):
+        from .physics import summary_lines
+
+        for line in summary_lines(sol.extra["physics"]):
+            print(f"  {line}")
     print(f"written to {out}/")
 
 

@@ -8,7 +8,12 @@
 - ``torques.png``: the joint torques against time, one panel per joint, with their bounds (dashed)
   and the spline knots (dotted). Bounds come from ``torque_limits`` in solution.json, when present.
 - ``contact.png``: the hand's contact forces N_O1, N_A0, T_x with the friction cone
-  ``+-f (N_O1 + N_A0)``, when the trajectory has those columns.
+  ``+-f (N_O1 + N_A0)``, when the trajectory has those columns (a fixed root's unilateral contact).
+- ``forces.png``: the contact forces F_x, F_y of every point the ``contact`` plugin holds, when
+  solution.json lists them (``contact_forces``).
+
+A skill that goes below y = 0 (a swing under the bar) is drawn without the floor; points held
+``fixed`` by a contact (the bar) are marked.
 - ``stick.gif``: the stick figure animated (``gif=True``, needs the model).
 
 ``plot_comparison(dirs, out_png)`` overlays the torques (or sets the stick diagrams side by side) of
@@ -156,11 +161,44 @@ def _draw_pose(ax, segs, k, root, s=1.0, lw=2.0, zorder=3, joints=True):
 
 
 def _extent(segs, pad=0.08):
+    """(lo, hi) of the drawing; the floor y = 0 is in view unless the body goes below it."""
     pts = np.concatenate([np.concatenate([p, d]) for p, d in segs.values()])
     lo, hi = pts.min(0), pts.max(0)
-    lo = np.minimum(lo, [lo[0], 0.0]) - pad
-    hi = hi + pad
-    return lo, hi
+    if lo[1] >= -1e-3:
+        lo = np.array([lo[0], 0.0])
+    return lo - pad, hi + pad
+
+
+def _floor(lo, hi):
+    """(bottom of the axes, depth of the floor hatching or None when there is no floor in view)."""
+    depth = 0.05 * (hi[1] - lo[1])
+    if lo[1] < -0.08 - 1e-3:  # the body goes below y = 0: no floor
+        return lo[1], None
+    return -depth, depth
+
+
+def _ground(ax, lo, hi):
+    bottom, depth = _floor(lo, hi)
+    if depth is not None:
+        _draw_ground(ax, (lo[0], hi[0]), depth)
+    return bottom
+
+
+def _held_points(L):
+    """Positions at t = 0 of the points a contact holds fixed (drawn as the bar or the pivot)."""
+    out = []
+    for f in L.sol.extra.get("contact_forces", []) or []:
+        if f.get("columns", [None])[0] is not None and L.model is not None:
+            try:
+                out.append(np.asarray(L.model.point(f["point"], np.asarray(L.traj["q"])[:1]))[0])
+            except Exception:
+                pass
+    return out
+
+
+def _draw_held(ax, L):
+    for p in _held_points(L):
+        ax.plot(p[0], p[1], "o", ms=7, mfc="white", mec="#444444", mew=1.8, zorder=40)
 
 
 def _instants(t, n):
@@ -180,10 +218,10 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     root = model.root_link
     com = model.point("com", L.traj["q"])
     lo, hi = _extent(segs)
-    depth = 0.05 * (hi[1] - lo[1])
+    bottom, _ = _floor(lo, hi)
     T0, T1 = L.t[0], L.t[-1]
     span = hi - lo
-    r = span[0] / (span[1] + depth)  # width / height of the data
+    r = span[0] / (hi[1] - bottom)  # width / height of the data
 
     if r < 1.2:  # tall: the big diagram on the left, small multiples in 2 rows on the right
         srows, scols = 2, math.ceil(n_strip / 2)
@@ -217,9 +255,10 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     top = 3 + n_instants + 2
     ax.plot(com[:, 0], com[:, 1], ls=":", color="#2e8b57", lw=1.4, zorder=top)
     ax.plot(com[idx, 0], com[idx, 1], "o", ms=3, color="#2e8b57", zorder=top)
-    _draw_ground(ax, (lo[0], hi[0]), depth)
+    _ground(ax, lo, hi)
+    _draw_held(ax, L)
     ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(-depth, hi[1])
+    ax.set_ylim(bottom, hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -234,11 +273,12 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     ts, idx = _instants(L.t, n_strip)
     for cell, k in zip(cells, idx):
         a = fig.add_subplot(cell)
-        _draw_ground(a, (lo[0], hi[0]), depth)
+        _ground(a, lo, hi)
+        _draw_held(a, L)
         _draw_pose(a, segs, k, root, s=1.0, lw=1.3)
         a.plot(com[k, 0], com[k, 1], "o", ms=3, color="#2e8b57", zorder=10)
         a.set_xlim(lo[0], hi[0])
-        a.set_ylim(-depth, hi[1])
+        a.set_ylim(bottom, hi[1])
         a.set_aspect("equal")
         a.set_xticks([])
         a.set_yticks([])
@@ -255,20 +295,21 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
     segs = stick_segments(model, L.traj["q"])
     com = model.point("com", L.traj["q"])
     lo, hi = _extent(segs)
-    depth = 0.05 * (hi[1] - lo[1])
+    bottom, _ = _floor(lo, hi)
     _, idx = _instants(L.t, frames)
-    r = (hi[0] - lo[0]) / (hi[1] - lo[1] + depth)
+    r = (hi[0] - lo[0]) / (hi[1] - bottom)
     size = (max(2.6, 0.86 * height * r / 0.96 + 0.1), height)
     images = []
     for k in idx:
         fig = Figure(figsize=size, dpi=dpi)
         canvas = FigureCanvasAgg(fig)
         ax = fig.add_axes([0.02, 0.02, 0.96, 0.86])
-        _draw_ground(ax, (lo[0], hi[0]), depth)
+        _ground(ax, lo, hi)
+        _draw_held(ax, L)
         ax.plot(com[: k + 1, 0], com[: k + 1, 1], ":", color="#2e8b57", lw=1.2)
         _draw_pose(ax, segs, k, model.root_link, lw=2.2)
         ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(-depth, hi[1])
+        ax.set_ylim(bottom, hi[1])
         ax.set_aspect("equal")
         ax.axis("off")
         alpha = L.alpha
@@ -296,7 +337,7 @@ def _grid_shape(n):
 
 
 def plot_torques(L: _Loaded, path):
-    names = list(L.sol.joint_names)
+    names = list(L.sol.actuated_names)
     tau = np.asarray(L.traj["tau"])
     rows, cols = _grid_shape(len(names))
     fig = _new_figure(3.4 * cols, 2.3 * rows + 0.9)
@@ -375,6 +416,32 @@ def plot_contact(L: _Loaded, path):
     return _save(fig, path)
 
 
+def plot_forces(L: _Loaded, path):
+    """The contact forces of every held point (columns F_x_<point>, F_y_<point>)."""
+    forces = L.sol.extra.get("contact_forces", []) or []
+    fig = _new_figure(10.0, 4.8)
+    ax = fig.add_subplot(1, 1, 1)
+    _knot_lines(ax, L.sol.knots)
+    ax.axhline(0, color="#444444", lw=0.9)
+    k = 0
+    for f in forces:
+        for axis, col in zip("xy", f["columns"]):
+            if col is None or col not in L.traj:
+                continue
+            ax.plot(L.t, np.asarray(L.traj[col]), color=COMPARE_COLORS[k % len(COMPARE_COLORS)],
+                    lw=1.8, ls="-" if axis == "y" else "--", label=f"$F_{axis}$ at {f['point']}")
+            k += 1
+    ax.plot([], [], color="#999999", ls=":", lw=0.8, label="element ends")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("force on the body (N)")
+    ax.set_xlim(L.t[0], L.t[-1])
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.set_title(L.title("Contact forces"), fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 # ------------------------------------------------------------------------------------ public
 def plot_solution(directory, gif=True, *, model=None, torque_limits=None) -> list[Path]:
     """Write the figures of the saved solution in ``directory`` there; return their paths.
@@ -391,6 +458,8 @@ def plot_solution(directory, gif=True, *, model=None, torque_limits=None) -> lis
     out.append(plot_torques(L, directory / "torques.png"))
     if has_contact(L.traj):
         out.append(plot_contact(L, directory / "contact.png"))
+    if L.sol.extra.get("contact_forces"):
+        out.append(plot_forces(L, directory / "forces.png"))
     if gif and L.model is not None:
         out.append(plot_gif(L, directory / "stick.gif"))
     return out
@@ -414,7 +483,7 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
         raise ValueError("plot_comparison: no solutions given")
     problem = ", ".join(dict.fromkeys(L.sol.problem for L in Ls))
     if kind == "torques":
-        names = list(Ls[0].sol.joint_names)
+        names = list(Ls[0].sol.actuated_names)
         rows, cols = _grid_shape(len(names))
         fig = _new_figure(3.4 * cols, 2.3 * rows + 0.9)
         axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
@@ -424,9 +493,9 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
             ys = []
             ax.axhline(0, color="#bbbbbb", lw=0.6, zorder=0)
             for i, L in enumerate(Ls):
-                if name not in L.sol.joint_names:
+                if name not in L.sol.actuated_names:
                     continue
-                y = np.asarray(L.traj["tau"])[:, L.sol.joint_names.index(name)]
+                y = np.asarray(L.traj["tau"])[:, L.sol.actuated_names.index(name)]
                 ys.append(y)
                 ax.plot(L.t, y, color=COMPARE_COLORS[i % len(COMPARE_COLORS)], lw=1.5,
                         ls=["-", "--", "-.", ":"][(i // len(COMPARE_COLORS)) % 4])
@@ -465,7 +534,6 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
         ext = [_extent(s) for s in segss]
         lo = np.min([e[0] for e in ext], 0)
         hi = np.max([e[1] for e in ext], 0)
-        depth = 0.05 * (hi[1] - lo[1])
         n = len(Ls)
         w = 4.6 * n
         h = 4.6 * (hi[1] - lo[1]) / (hi[0] - lo[0]) + 1.2
@@ -477,9 +545,10 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
                 _draw_pose(ax, segs, k, L.model.root_link, s=j / 10, lw=1.5, zorder=3 + j, joints=False)
             com = L.model.point("com", L.traj["q"])
             ax.plot(com[:, 0], com[:, 1], ":", color="#2e8b57", lw=1.4, zorder=20)
-            _draw_ground(ax, (lo[0], hi[0]), depth)
+            bottom = _ground(ax, lo, hi)
+            _draw_held(ax, L)
             ax.set_xlim(lo[0], hi[0])
-            ax.set_ylim(-depth, hi[1])
+            ax.set_ylim(bottom, hi[1])
             ax.set_aspect("equal")
             ax.set_xlabel("x (m)")
             ax.grid(True, lw=0.3, alpha=0.5)

@@ -40,7 +40,7 @@ CLASSES = ("lower", "off", "upper", "interior")
 
 def _torque_limits(solution, options):
     """{joint: (lo, hi)} from the solution (in memory or solution.json), else the options."""
-    names = list(solution.joint_names)
+    names = list(getattr(solution, "actuated_names", None) or solution.joint_names)
     found = getattr(solution, "torque_limits", None) or (getattr(solution, "extra", {}) or {}).get("torque_limits")
     if not found:
         built = getattr(solution, "_built", None)
@@ -324,10 +324,15 @@ def check(solution, options: dict) -> dict:
     if min_arc is None or min_arc < 0:
         min_arc = float(np.max(np.diff(knots))) if len(knots) > 1 else 0.0
     joints = {}
-    for k, j in enumerate(solution.joint_names):
+    actuated = list(getattr(solution, "actuated_names", None) or solution.joint_names)
+    for k, j in enumerate(actuated):
         joints[j] = _structure(t, tau[:, k], *limits[j], options, min_arc)
         joints[j]["limits"] = list(limits[j])
-    pmp = _pmp(solution, traj, limits, options)
+    if actuated != list(solution.joint_names):
+        pmp = {"available": False, "reason": "the costate formula (18) is derived for a fully actuated "
+                                             "model; this one has unactuated coordinates"}
+    else:
+        pmp = _pmp(solution, traj, limits, options)
     for j in joints:
         joints[j]["pmp_agreement"] = pmp["agreement"][j] if pmp["available"] else None
     names = list(joints)

@@ -1,0 +1,34 @@
+"""The ``physics`` checker: equations-of-motion residual and, in flight, the conservation laws.
+
+Recomputes :func:`ocframe.physics.physics_report` from the saved files (trajectory.csv on its
+own grid, the model of ``model_path`` and the contact forces that solution.json lists), so that
+it checks what was saved, not what the solver believed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ocframe.physics import physics_report
+from ocframe.protocols import Plugin
+
+
+def check(solution, options):
+    from ocframe import OcframeError, load_model
+
+    path = (solution.extra or {}).get("model_path")
+    if not path:
+        raise OcframeError("physics: solution.json has no model_path: the model is needed")
+    model = load_model(path)
+    saved = getattr(solution, "_saved", None)
+    t = np.asarray(saved["t"] if saved is not None else solution.grid(), float)
+    traj = solution.trajectory(t)
+    return physics_report(model, traj, list(solution.actuated_names),
+                          (solution.extra or {}).get("contact_forces", []) or [])
+
+
+plugin = Plugin(
+    name="physics",
+    description="Equations-of-motion residual on the saved grid; in flight, angular momentum drift "
+                "and the centre of mass against its ballistic path",
+    check=check,
+)

@@ -1,0 +1,164 @@
+"""Floating roots, passive joints, contact forces and free durations, each against an independent truth:
+
+* Newton's law for the whole body: the generalized forces of a floating root's root_x, root_y are
+  total mass * (centre-of-mass acceleration + g), for any state (hypothesis);
+* the handstand on a floating-base gymnast held by contacts equals the fixed-root handstand;
+* minimum time for the double integrator rest to rest, |u| <= 1: T* = 2 sqrt(D), bang-bang with
+  the switch at T*/2 (Pontryagin);
+* a double pendulum with a passive upper joint, cost on the driven joint only: the optimum is the
+  free swing, whose energy is conserved;
+* the spline's refusal of what it cannot hold, and the bad inputs of the new fields.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ocframe import OcframeError, load_model
+from ocframe._solve import solve
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parent / "data"
+HANDSTAND = ROOT / "examples" / "handstand"
+
+
+@pytest.fixture(scope="module")
+def floating_gymnast():
+    return load_model(HANDSTAND / "gymnast-floating.toml")
+
+
+def test_floating_coordinates_are_named_and_unactuated(floating_gymnast):
+    m = floating_gymnast
+    assert m.joint_names[:3] == ("root_x", "root_y", "root_angle")
+    assert m.passive_names == ("root_x", "root_y", "root_angle")
+    assert m.actuated_names == m.joint_names[3:] == load_model(HANDSTAND / "gymnast.toml").joint_names
+    assert "root_x, root_y, root_angle" in m.summary()
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=36, max_size=36))
+def test_floating_root_rows_are_newtons_law(floating_gymnast, z):
+    m = floating_gymnast
+    q, qd, qdd = (np.asarray(z[k * 12:(k + 1) * 12]) for k in range(3))
+    gen = m.inverse_dynamics(q, qd, qdd)
+    _, _, acc = m.point("com", q, qd, qdd)
+    newton = m.total_mass * (acc + np.array([0.0, m.gravity]))
+    np.testing.assert_allclose(gen[:2], newton, rtol=1e-10, atol=1e-8)
+    # and the same joint torques as the fixed root when the root is at rest at the origin
+    fixed = load_model(HANDSTAND / "gymnast.toml")
+    q0, qd0, qdd0 = (np.concatenate([[0.0, 0.0, 0.0], v[3:]]) for v in (q, qd, qdd))
+    np.testing.assert_allclose(m.inverse_dynamics(q0, qd0, qdd0)[3:],
+                               fixed.inverse_dynamics(q[3:], qd[3:], qdd[3:]), rtol=1e-10, atol=1e-8)
+
+
+def test_floating_handstand_equals_the_fixed_root_one():
+    """The same problem both ways (the same --set values), from the same guess: free.toml on
+    collocation, and floating.toml whose hand the contact plugin holds at O1 and A0."""
+    over = {"N": 20, "alpha": 1.0, "mode": "knots"}
+    fixed = solve(HANDSTAND / "free.toml", overrides={**over, "scheme": "collocation"})
+    floating = solve(HANDSTAND / "floating.toml", overrides=over)
+    assert fixed.success and floating.success
+    assert abs(floating.objective - fixed.objective) <= 1e-4 * abs(fixed.objective)
+    a, b = fixed.trajectory(), floating.trajectory()  # the saved grid
+    np.testing.assert_allclose(b["F_y_O1"], a["N_O1"], atol=1e-2)
+    np.testing.assert_allclose(b["F_y_A0"], a["N_A0"], atol=1e-2)
+    np.testing.assert_allclose(b["F_x_O1"], a["T_x"], atol=1e-2)
+    assert np.abs(b["q"][:, :3]).max() < 1e-8  # the hand never leaves the floor
+    np.testing.assert_allclose(b["tau"], a["tau"], atol=1e-2)
+    assert floating.actuated_names == fixed.joint_names
+
+
+@pytest.mark.parametrize("D", [0.5, 1.0, 2.0])
+def test_minimum_time_double_integrator(D):
+    sol = solve(DATA / "mintime.toml", overrides={"D": D})
+    assert sol.success
+    T = 2 * np.sqrt(D)
+    assert abs(sol.duration - T) < 1e-6 * T
+    assert abs(sol.costs["J_T"] - T) < 1e-6 * T
+    tr = sol.trajectory()
+    t, u = tr["t"], tr["tau"][:, 0]
+    h = T / 20
+    np.testing.assert_allclose(u[t < T / 2 - h], 1.0, atol=1e-6)
+    np.testing.assert_allclose(u[t > T / 2 + h], -1.0, atol=1e-6)
+    assert sol.knots[-1] == pytest.approx(T)
+    assert tr["q"][-1, 0] == pytest.approx(D, abs=1e-8)
+
+
+def test_passive_joint_free_swing_conserves_energy():
+    sol = solve(DATA / "passive_swing.toml")
+    assert sol.success
+    assert sol.actuated_names == ["elbow"]
+    model = load_model(DATA / "double_pendulum_passive.toml")
+    tr = sol.trajectory()
+    assert np.abs(tr["tau"]).max() < 1e-4  # nothing to drive: the free swing
+    kin, pot = model.energy(tr["q"], tr["qd"])
+    E = kin + pot
+    assert np.ptp(E) < 1e-3 * np.ptp(pot)  # collocation, N = 20: 4e-5 measured
+    phys = sol.extra["physics"]["eom_residual"]
+    assert phys["unit"] == "N m" and 0 <= phys["max"] < 1e-2  # 1.6e-4 N m measured
+
+
+def test_spline_refuses_underactuated_and_free_duration(tmp_path):
+    with pytest.raises(OcframeError, match=r"passive_swing\.toml: \[parameterization\] plugin = 'spline-c3'.*"
+                                           r"\(shoulder\).*use plugin = \"collocation\""):
+        solve(DATA / "passive_swing.toml", overrides={"scheme": "spline-c3"})
+    with pytest.raises(OcframeError, match=r"floating\.toml.*root_x, root_y, root_angle.*collocation"):
+        solve(HANDSTAND / "floating.toml", overrides={"scheme": "spline-c3"})
+    text = (DATA / "mintime.toml").read_text().replace('plugin = "collocation"', 'plugin = "spline-c3"')
+    path = tmp_path / "mt.toml"
+    path.write_text(text.replace('model = "rotor.toml"', f'model = "{DATA / "rotor.toml"}"'))
+    with pytest.raises(OcframeError, match=r"mt\.toml.*cannot make the duration free; use plugin = \"collocation\""):
+        solve(path)
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_bad_input_of_the_new_fields(tmp_path):
+    # a passive joint given a torque bound
+    prob = _write(tmp_path, "pb.toml", (DATA / "passive_swing.toml").read_text().replace(
+        'model = "double_pendulum_passive.toml"', f'model = "{DATA / "double_pendulum_passive.toml"}"')
+        + '[[constraints]]\nplugin = "torque-bounds"\nlower = { shoulder = -1.0 }\n')
+    with pytest.raises(OcframeError, match=r"pb\.toml: \[\[constraints\]\] #2 \(torque-bounds\): plugin "
+                                           r"'torque-bounds', option 'lower': joint 'shoulder' is passive "
+                                           r"\(no torque\); the actuated joints are elbow"):
+        solve(prob)
+    prob.write_text(prob.read_text().replace("lower = { shoulder = -1.0 }", "lower = [-1.0, -1.0]"))
+    with pytest.raises(OcframeError, match=r"one per actuated joint \(elbow\); shoulder is passive \(no torque\)"):
+        solve(prob)
+    # a floating root with a fixed position
+    bad = (DATA / "free_pendulum.toml").read_text().replace("floating = true", "floating = true\nposition = [0.0, 1.0]")
+    with pytest.raises(OcframeError, match=r"bad\.toml: \[root\]: field 'position' is given for a floating root.*"
+                                           r"fix: remove position"):
+        load_model(_write(tmp_path, "bad.toml", bad))
+    # passive on the root
+    bad = (DATA / "free_pendulum.toml").read_text().replace('name = "rod"\n', 'name = "rod"\npassive = true\n')
+    with pytest.raises(OcframeError, match=r"link 'rod': field 'passive' is given on a link without parent"):
+        load_model(_write(tmp_path, "bad2.toml", bad))
+    # a contact on an unknown point
+    prob = _write(tmp_path, "contact.toml", f'model = "{DATA / "free_pendulum.toml"}"\nduration = 1.0\n'
+                  '[parameterization]\nplugin = "collocation"\nN = 4\n[cost]\nplugin = "sthenic"\nweights = 1.0\n'
+                  '[[constraints]]\nplugin = "contact"\npoints = { hand = { hold = "fixed" } }\n')
+    with pytest.raises(OcframeError, match=r"contact\.toml: \[\[constraints\]\] #1 \(contact\): plugin 'contact', "
+                                           r"option 'points': unknown point 'hand'; the points are end, com"):
+        solve(prob)
+    prob.write_text(prob.read_text().replace('{ hold = "fixed" }', '{ hold = "glued" }').replace("hand", "end"))
+    with pytest.raises(OcframeError, match=r"option 'points.end.hold': expected one of fixed, ground, normal"):
+        solve(prob)
+    # negative duration bounds, a guess outside them
+    base = (DATA / "mintime.toml").read_text().replace('model = "rotor.toml"', f'model = "{DATA / "rotor.toml"}"')
+    prob = _write(tmp_path, "dur.toml", base.replace("lower = 0.2", "lower = -1.0"))
+    with pytest.raises(OcframeError, match=r"dur\.toml: duration\.lower: expected a positive number of seconds, "
+                                           r"given -1\.0; give lower > 0"):
+        solve(prob)
+    prob.write_text(base.replace("guess = 1.5", "guess = 20.0"))
+    with pytest.raises(OcframeError, match=r"dur\.toml: duration: expected lower <= guess <= upper"):
+        solve(prob)
+    prob.write_text(base.replace('duration = { guess = 1.5, lower = 0.2, upper = 10.0 }', "duration = 2.0"))
+    with pytest.raises(OcframeError, match=r"plugin 'minimum-time', option 'weight': the duration is fixed"):
+        solve(prob)

@@ -4,9 +4,11 @@ For alpha = 1 and alpha = 0.01, with the exact Hessian and with limited-memory (
 Ipopt's status, iterations, wall time and the time spent in function evaluations. Each solve runs in
 a fresh subprocess after one warm-up solve has filled the code cache, so the figures are solver
 time, not SymPy derivation time. ``--mode dense`` times the dense-mode solves instead (exact
-Hessian; knots-mode start and refinement rounds included, the rounds listed).
+Hessian; knots-mode start and refinement rounds included, the rounds listed). ``--skills`` times
+the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
+somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 
-    python benchmarks/solve.py [--N 20] [--mode dense]
+    python benchmarks/solve.py [--N 20] [--mode dense] [--skills]
 """
 from __future__ import annotations
 
@@ -20,31 +22,61 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM = ROOT / "examples" / "handstand" / "free.toml"
 
+SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
+          (ROOT / "examples" / "giant-circle" / "giant.toml", 0.01),
+          (ROOT / "examples" / "somersault" / "somersault.toml", 1.0),
+          (ROOT / "examples" / "somersault" / "somersault.toml", 0.01),
+          (ROOT / "examples" / "handstand" / "floating.toml", 1.0),
+          (ROOT / "examples" / "handstand" / "floating.toml", 0.01)]
+
 CHILD = """
 import json, sys
 from ocframe._solve import solve
-sol = solve(sys.argv[1], overrides={"alpha": float(sys.argv[2]), "N": int(sys.argv[3]), "hessian": sys.argv[4],
-                                    "mode": sys.argv[5]})
+over = json.loads(sys.argv[2])
+sol = solve(sys.argv[1], overrides=over)
 print(json.dumps({"status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
                   "wall": sol.wall_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
                   "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
                   "rounds": sol.extra.get("refinement", []), "start": sol.extra.get("dense_start"),
-                  "violation": max((v["relative"] for v in sol.violations.values()), default=0.0)}))
+                  "violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
+                  "duration": sol.duration, "physics": sol.extra.get("physics")}))
 """
 
 
-def run(alpha, N, hessian, mode="knots"):
-    out = subprocess.run([sys.executable, "-c", CHILD, str(PROBLEM), str(alpha), str(N), hessian, mode],
+def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None):
+    over = overrides if overrides is not None else {"alpha": alpha, "N": N, "hessian": hessian, "mode": mode}
+    out = subprocess.run([sys.executable, "-c", CHILD, str(problem), json.dumps(over)],
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def skills():
+    print(f"{'problem':>16} {'alpha':>6} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} "
+          f"{'J':>8} {'T s':>6} {'EoM res':>8} {'H drift':>8}")
+    for path, alpha in SKILLS:
+        r = run(alpha, None, None, problem=path, overrides={"alpha": alpha})
+        status = "optimal" if r["success"] else r["status"][:10]
+        phys = r["physics"] or {}
+        flight = phys.get("flight") or [{}]
+        drift = flight[0].get("angular_momentum", {}).get("relative_drift")
+        print(f"{path.stem:>16} {alpha:>6} {status:>10} {r['iterations']:>5} {r['wall']:>7.2f} {r['eval']:>7.2f} "
+              f"{r['build']:>7.2f} {r['J']:>8.4g} {r['duration']:>6.3g} "
+              f"{phys.get('eom_residual', {}).get('max', float('nan')):>8.2g} "
+              f"{'-' if drift is None else format(drift, '.1e'):>8}", flush=True)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--N", type=int, default=20)
     ap.add_argument("--mode", choices=("knots", "dense"), default="knots")
+    ap.add_argument("--skills", action="store_true", help="time the giant circle, somersault, floating handstand")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
+    if args.skills:
+        for path, alpha in SKILLS[::2]:  # fill the code cache
+            run(alpha, None, None, problem=path, overrides={"alpha": alpha, "N": 4})
+        skills()
+        return
     run(1.0, 2, "exact")  # fill the code cache
     print(f"{'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} "
           f"{'J':>8} {'J_s':>8} {'J_e':>8}")

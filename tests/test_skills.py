@@ -162,3 +162,21 @@ def test_bad_input_of_the_new_fields(tmp_path):
     prob.write_text(base.replace('duration = { guess = 1.5, lower = 0.2, upper = 10.0 }', "duration = 2.0"))
     with pytest.raises(OcframeError, match=r"plugin 'minimum-time', option 'weight': the duration is fixed"):
         solve(prob)
+
+
+def test_check_recomputes_the_physics_from_the_saved_files(tmp_path):
+    import io
+    import json
+
+    from ocframe._checks import run_checks
+
+    sol = solve(DATA / "passive_swing.toml")
+    sol.save(tmp_path)
+    out = io.StringIO()
+    run_checks(tmp_path, out=out)
+    text = out.getvalue()
+    assert "physics:\n  equations of motion: largest residual" in text
+    checks = json.loads((tmp_path / "checks.json").read_text())
+    saved = json.loads((tmp_path / "solution.json").read_text())["physics"]
+    # the same figure from the saved files (12 significant digits) as from the solve
+    assert checks["physics"]["eom_residual"]["max"] == pytest.approx(saved["eom_residual"]["max"], rel=1e-6, abs=1e-9)

@@ -55,6 +55,8 @@ def cmd_model(args):
 
 def _print_solution(sol, out):
     print(f"status: {sol.status_msg} (Ipopt code {sol.status}); success: {sol.success}")
+    if not sol.success:
+        print("  NOT AN OPTIMUM: the numbers below are those of Ipopt's last iterate")
     print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
           f"build {sol.build_time_s:.2f} s)")
     if sol.extra.get("duration_bounds"):
@@ -67,8 +69,14 @@ def _print_solution(sol, out):
         if isinstance(v, (int, float)):
             print(f"  {k:<16} {v:.6g}")
     if sol.violations:
-        worst = max(sol.violations.items(), key=lambda kv: kv[1]["relative"])
-        print(f"  largest dense-grid violation: {worst[0]} {worst[1]['relative']:.2e} (relative)")
+        from ._solve import describe_violation
+
+        print("  largest violation of each path constraint on the saved grid (50 points per subinterval):")
+        for name, v in sol.violations.items():
+            if "value" in v:
+                print(f"    {describe_violation(name, v)}")
+            else:
+                print(f"    {name}: {v.get('relative', 0):.2e} relative")
     if isinstance(sol.extra.get("physics"), dict):
         from .physics import summary_lines
 
@@ -87,6 +95,11 @@ def cmd_solve(args):
                            + ("" if args.problem else " (the default needs the source checkout: pip install -e .)"))
     problem = load_problem(path, parse_overrides(args.set))
     out = Path(args.out or Path("results") / problem.name)
+    try:  # before the solve: a bad --out must not cost the result
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
+                           "give a directory path that can be created") from None
     print(f"solving {path} -> {out}/", file=sys.stderr)
     progress = _progress()
     sol = solve(problem, progress=progress)

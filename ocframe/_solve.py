@@ -19,6 +19,7 @@ import pyomo.environ as pyo
 
 from . import _registry
 from ._errors import OcframeError
+from ._guess import guess_trajectory
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
@@ -64,7 +65,7 @@ def build(problem: Problem, guess=None) -> Built:
                   duration_bounds=problem.duration_bounds)
     ctx.guess = guess if guess is not None else problem.guess
     ctx.problem_dir = problem.path.parent
-
+    _call(lambda c, _: guess_trajectory(c), ctx, None, problem.path.name)  # bad [guess]: before anything
     spec = problem.parameterization
     plugin = _registry.load("parameterizations", spec.plugin)
     caps = getattr(plugin, "capabilities", frozenset())
@@ -352,6 +353,9 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     costs = {"J": sol.objective}
     for coef, comp in built.transcription.model.objective._ocframe_terms:
         costs[comp.local_name] = float(pyo.value(comp))
+    if not success:  # Ipopt may stop before evaluating (e.g. too few degrees of freedom): J of the point
+        costs["J"] = sol.objective = float(sum(float(c) * costs[comp.local_name]
+                                               for c, comp in built.transcription.model.objective._ocframe_terms))
     sol.costs = costs
     grid = sol.grid()
     traj = sol.trajectory(grid)
@@ -418,6 +422,9 @@ def path_violations(built, traj):
                 cols.append(np.column_stack([traj[label] for label in aux.labels]))
     z = np.concatenate(cols, axis=1)
     known = set(syms) | {ctx.t}
+    tr = built.transcription
+    scale = (float(pyo.value(tr.duration_var)) / ctx.duration) if tr.duration_var is not None else 1.0
+    path_times = np.asarray(tr.times)[np.asarray(tr.sets["path"], int)] * scale
     out, worst_at = {}, []
     for name, (spec, contrib, fams) in built.contributions.items():
         for c in contrib.constraints:
@@ -437,9 +444,26 @@ def path_violations(built, traj):
             worst_at.append(rel.max(axis=1))
             i = np.unravel_index(np.argmax(rel), rel.shape)
             label = c.labels[i[1]] if c.labels else str(i[1])
-            out[f"{name}.{c.name}"] = {"absolute": float(viol.max()), "relative": float(rel.max()),
-                                       "worst": label, "t": float(traj["t"][i[0]])}
+            units = [c.unit] * len(rows) if isinstance(c.unit, str) else list(c.unit)
+            t_worst = float(traj["t"][i[0]])
+            below = lo[i[1]] - vals[i] > 0
+            out[f"{name}.{c.name}"] = {
+                "absolute": float(viol.max()), "relative": float(rel.max()), "worst": label, "t": t_worst,
+                "value": float(vals[i]), "bound": float(lo[i[1]] if below else hi[i[1]]),
+                "unit": units[i[1]] if units else "",
+                "between_points": bool(np.min(np.abs(path_times - t_worst), initial=np.inf) > 1e-9 * max(1.0, t_worst))}
     return out, (np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"])))
+
+
+def describe_violation(name, v) -> str:
+    """One family's largest violation in its own units and where, e.g. "N_O1 = -215 N (bound 0)
+    at t = 0.32 s, between constraint points"."""
+    if not v.get("absolute"):
+        return f"{name}: held on the grid"
+    unit = f" {v['unit']}" if v.get("unit") else ""
+    where = "between constraint points" if v.get("between_points") else "at a constraint point"
+    return (f"{name}: {v['worst']} = {v['value']:.4g}{unit} (bound {v['bound']:.4g}{unit}) at t = {v['t']:.4g} s, "
+            f"{where}; {v['relative']:.2e} relative")
 
 
 def _sample(built, t):

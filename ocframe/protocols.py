@@ -104,6 +104,8 @@ class PointwiseConstraint:
     upper: Any = None
     at: str = "path"
     labels: Sequence[str] = ()
+    # Physical unit of the rows (one string, or one per row), for the violation reports.
+    unit: Any = ""
 
 
 @dataclass
@@ -258,7 +260,7 @@ def _check_kind(pname, key, opt: Option, value, where):
     if opt.choices and value not in opt.choices:
         raise bad("one of " + ", ".join(repr(c) for c in opt.choices))
     if k == "float":
-        if not _is_num(value):
+        if not _is_num(value) or math.isnan(value):
             raise bad("a number")
         return float(value)
     if k == "int":
@@ -274,17 +276,17 @@ def _check_kind(pname, key, opt: Option, value, where):
             raise bad("a string")
         return value
     if k == "floats":
-        if _is_num(value):
+        if _is_num(value) and not math.isnan(value):
             return float(value)
         if isinstance(value, dict) and set(value) == {"deg"}:
             return _deg(value["deg"], bad)
-        if isinstance(value, list) and all(_is_num(v) for v in value):
+        if isinstance(value, list) and all(_is_num(v) and not math.isnan(v) for v in value):
             return [float(v) for v in value]
-        raise bad("a number or a list of numbers (or { deg = [...] })")
+        raise bad("a number or a list of numbers, not nan (or { deg = [...] })")
     if k == "pair":
         if isinstance(value, dict) and set(value) == {"deg"}:
             value = _deg(value["deg"], bad)
-        if isinstance(value, list) and len(value) == 2 and all(_is_num(v) for v in value):
+        if isinstance(value, list) and len(value) == 2 and all(_is_num(v) and not math.isnan(v) for v in value):
             if value[0] > value[1]:
                 raise bad("a pair [lower, upper] with lower <= upper")
             return [float(v) for v in value]
@@ -308,10 +310,8 @@ def _check_kind(pname, key, opt: Option, value, where):
 
 
 def _deg(v, bad):
-    import math
-
-    if _is_num(v):
+    if _is_num(v) and not math.isnan(v):
         return math.radians(v)
-    if isinstance(v, list) and all(_is_num(x) for x in v):
+    if isinstance(v, list) and all(_is_num(x) and not math.isnan(x) for x in v):
         return [math.radians(x) for x in v]
     raise bad("degrees: a number or a list of numbers")

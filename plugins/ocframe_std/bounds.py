@@ -42,7 +42,7 @@ def build_torque(ctx, opts):
     if not ctx.torque_limits and all(math.isfinite(v) for v in lo + hi):
         ctx.torque_limits = {j: (a, b) for j, a, b in zip(ctx.actuated_names, lo, hi)}
     return Contribution(constraints=[PointwiseConstraint("tau", list(ctx.tau), lo, hi, at=opts["at"],
-                                                         labels=ctx.actuated_names)])
+                                                         labels=ctx.actuated_names, unit="N m")])
 
 
 torque_bounds = Plugin(
@@ -70,7 +70,9 @@ def build_range(ctx, opts):
         labels.append(name)
     if not rows:
         raise ctx.error("ranges", "expected at least one joint = [lower, upper]")
-    return Contribution(constraints=[PointwiseConstraint("q", rows, lo, hi, at=opts["at"], labels=labels)])
+    units = ["rad" if ctx.model.angular[ctx.joint(n)] else "m" for n in labels]
+    return Contribution(constraints=[PointwiseConstraint("q", rows, lo, hi, at=opts["at"], labels=labels,
+                                                         unit=units)])
 
 
 joint_range = Plugin(

@@ -118,14 +118,14 @@ def build_contact(ctx, opts):
                                     at="initial", labels=[lab for *_, lab in held]))
     if opts["unilateral"]:
         cons.append(PointwiseConstraint("normal", normals, 0.0, None, at=opts["at"],
-                                        labels=[f"F_y_{n}" for n in spec]))
+                                        labels=[f"F_y_{n}" for n in spec], unit="N"))
     if opts["friction"] is not None:
         fr = opts["friction"]
         if fr < 0:
             raise ctx.error("friction", f"expected a coefficient >= 0, given {fr}")
         N, T = sum(normals), sum(tangentials)
         cons.append(PointwiseConstraint("friction", [fr * N - T, fr * N + T], 0.0, None, at=opts["at"],
-                                        labels=["friction+", "friction-"]))
+                                        labels=["friction+", "friction-"], unit="N"))
     aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
     return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
 
@@ -169,7 +169,8 @@ def build(ctx, opts):
         a, b, c = forces(w[:, 0], w[:, 1], w[:, 2], xs)
         return {labels[0]: a, labels[1]: b, "T_x": c}
 
-    return Contribution(constraints=[PointwiseConstraint("contact", rows, 0.0, None, at=opts["at"], labels=labels)],
+    return Contribution(constraints=[PointwiseConstraint("contact", rows, 0.0, None, at=opts["at"], labels=labels,
+                                                         unit="N")],
                         columns=columns)
 
 

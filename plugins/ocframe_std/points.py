@@ -26,7 +26,8 @@ def build_point(ctx, opts):
         lo, hi = [within[0]] * len(rows), [within[1]] * len(rows)
     labels = [f"{opts['point']}.{opts['quantity'][0]}{'xy'[a]}" for a in axes]
     return Contribution(constraints=[PointwiseConstraint(
-        "point", rows, lo, hi, at=opts["at"], labels=labels)])
+        "point", rows, lo, hi, at=opts["at"], labels=labels,
+        unit="m" if opts["quantity"] == "position" else "m/s")])
 
 
 point = Plugin(
@@ -50,7 +51,7 @@ def build_clearance(ctx, opts):
     if names == ["all"]:
         names = [f"distal:{link.name}" for link in ctx.model.links if link.parent is not None]
     rows = [ctx.point(n, "points")[0][1] for n in names]
-    return Contribution(constraints=[PointwiseConstraint("y", rows, opts["height"], None, at=opts["at"],
+    return Contribution(constraints=[PointwiseConstraint("y", rows, opts["height"], None, at=opts["at"], unit="m",
                                                          labels=names)])
 
 

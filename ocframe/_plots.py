@@ -206,8 +206,10 @@ def _instants(t, n):
     return ts, np.array([int(np.argmin(np.abs(t - x))) for x in ts])
 
 
-def _group_legend(ax, extra=()):
-    handles = [Line2D([], [], color=GROUP_COLORS[g], lw=2.5, label=GROUP_LABELS[g]) for g in GROUP_COLORS]
+def _group_legend(ax, extra=(), model=None):
+    present = {_group(l.name) for l in model.links} if model is not None else set(GROUP_COLORS)
+    handles = [Line2D([], [], color=GROUP_COLORS[g], lw=2.5,
+                      label="body" if present == {"body"} else GROUP_LABELS[g]) for g in GROUP_COLORS if g in present]
     ax.legend(handles=handles + list(extra), loc="upper left", fontsize=8, framealpha=0.9)
 
 
@@ -264,7 +266,7 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     ax.set_ylabel("y (m)")
     ax.grid(True, lw=0.3, alpha=0.5)
     extra = [Line2D([], [], ls=":", color="#2e8b57", lw=1.4, marker="o", ms=3, label="centre of mass")]
-    _group_legend(ax, extra)
+    _group_legend(ax, extra, model)
     cmap = LinearSegmentedColormap.from_list("time", [_shade("#222222", 0.0), _shade("#222222", 1.0)])
     cb = fig.colorbar(ScalarMappable(norm=Normalize(T0, T1), cmap=cmap), cax=cax)
     cb.set_label(f"t (s): {n_instants} instants, pale → dark", fontsize=8)
@@ -555,7 +557,8 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
             cost = ", ".join(f"{k} = {_g(L.sol.costs[k])}" for k in ("J_s", "J_e") if _finite(L.sol.costs.get(k)))
             ax.set_title(_label(L, Ls) + (f"\n{cost}" if cost else ""), fontsize=10)
         axes[0].set_ylabel("y (m)")
-        _group_legend(axes[0], [Line2D([], [], ls=":", color="#2e8b57", lw=1.4, label="centre of mass")])
+        _group_legend(axes[0], [Line2D([], [], ls=":", color="#2e8b57", lw=1.4, label="centre of mass")],
+                      Ls[0].model)
         fig.suptitle(f"Stick diagrams compared (t = 0 pale → T dark): {problem}", fontsize=11)
         fig.tight_layout()
         return _save(fig, out_png)

@@ -10,6 +10,9 @@ _COORD = {"x": (0,), "y": (1,), "both": (0, 1)}
 def build_point(ctx, opts):
     pos, vel, _ = ctx.point(opts["point"], "point")
     vec = pos if opts["quantity"] == "position" else vel
+    if opts["relative_to"] is not None:  # e.g. the centre of mass over the toes
+        opos, ovel, _ = ctx.point(opts["relative_to"], "relative_to")
+        vec = vec - (opos if opts["quantity"] == "position" else ovel)
     axes = _COORD[opts["coordinate"]]
     rows = [vec[a] for a in axes]
     eq, within = opts["equal"], opts["within"]
@@ -24,7 +27,8 @@ def build_point(ctx, opts):
         lo = hi = vals
     else:
         lo, hi = [within[0]] * len(rows), [within[1]] * len(rows)
-    labels = [f"{opts['point']}.{opts['quantity'][0]}{'xy'[a]}" for a in axes]
+    rel = f"-{opts['relative_to']}" if opts["relative_to"] is not None else ""
+    labels = [f"{opts['point']}{rel}.{opts['quantity'][0]}{'xy'[a]}" for a in axes]
     return Contribution(constraints=[PointwiseConstraint(
         "point", rows, lo, hi, at=opts["at"], labels=labels,
         unit="m" if opts["quantity"] == "position" else "m/s")])
@@ -39,6 +43,7 @@ point = Plugin(
         "coordinate": Option("both", "'x', 'y' or 'both'", kind="str", choices=("x", "y", "both")),
         "equal": Option(None, "value(s) to equal", unit="m or m/s", kind="floats"),
         "within": Option(None, "a pair [lower, upper]", unit="m or m/s", kind="pair"),
+        "relative_to": Option(None, "another point: constrain the difference point - relative_to", kind="str"),
         "at": Option("initial", "'initial', 'final', 'path', 'all' or 'knots'", kind="str",
                      choices=("initial", "final", "path", "all", "knots")),
     },

@@ -1,0 +1,95 @@
+"""The back-somersault flight example (examples/somersault/, docs/somersault.md), solved small
+(N = 20 elements, alpha = 1: a few seconds here) and checked against its boundary conditions and,
+independently of ocframe's physics report, against ballistic flight: the whole-body centre of
+mass on the parabola of its take-off position and velocity, the angular momentum about it
+constant."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocframe._model import load_model
+from ocframe._problem import load_problem
+from ocframe._solve import solve
+
+HERE = Path(__file__).resolve().parent.parent / "examples" / "somersault"
+N = 20
+
+
+@pytest.fixture(scope="module")
+def flight():
+    sol = solve(HERE / "somersault.toml", overrides={"alpha": 1.0, "N": N})
+    return sol, load_model(HERE / "gymnast-flight.toml")
+
+
+def collocation_times(sol):
+    """The element ends (sol.knots) and the element midpoints, in time order."""
+    k = np.asarray(sol.knots, float)
+    t = np.empty(2 * len(k) - 1)
+    t[0::2], t[1::2] = k, (k[:-1] + k[1:]) / 2
+    return t
+
+
+def test_solves_with_a_free_flight_time(flight):
+    sol, _ = flight
+    assert sol.success and sol.status == 0, sol.status_msg
+    lo, hi = load_problem(HERE / "somersault.toml").duration_bounds
+    assert lo <= sol.duration <= hi
+    assert len(sol.knots) == N + 1
+    assert sol.knots[0] == 0.0 and math.isclose(sol.knots[-1], sol.duration, rel_tol=1e-12)
+
+
+def test_one_full_backward_turn_and_landing(flight):
+    sol, model = flight
+    tr = sol.trajectory(np.array([0.0, sol.duration]))
+    q, qd = tr["q"], tr["qd"]
+    ia = model.joint_names.index("root_angle")
+    assert abs(q[0, ia] - math.radians(-90.0)) < 1e-6  # upright at take-off
+    assert abs(q[1, ia] - q[0, ia] - 2 * math.pi) < 1e-6  # one full turn, counter-clockwise
+    toe = model.point("toe", q)
+    assert np.all(np.abs(toe[0]) < 1e-6)  # take-off from the toes at (0, 0)
+    assert abs(toe[1, 1]) < 1e-6  # landing: the toes at floor height
+    # Take-off within its bounds: CoM upward at most 4.5 m/s, trunk spin at most 4 rad/s.
+    _, v = model.point("com", q, qd)
+    assert -1e-6 <= v[0, 1] <= 4.5 + 1e-6 and abs(v[0, 0]) <= 1.5 + 1e-6
+    assert -1e-6 <= qd[0, ia] <= 4.0 + 1e-6
+    # A tuck emerges: the hips flex well beyond the take-off and landing ranges (<= 45 deg).
+    hip = np.degrees(sol.trajectory(collocation_times(sol))["q"][:, model.joint_names.index("hip")])
+    assert hip.max() > 90.0
+
+
+def test_centre_of_mass_flies_the_parabola(flight):
+    """c(t) = c(0) + c'(0) t - g t^2 / 2 e_y at every collocation point. Collocation holds the
+    root's equations (m c'' = -m g e_y) there exactly, but c(q) is nonlinear in q: the integration
+    error of Hermite-Simpson remains. Measured at N = 20: 2.3e-3 m (worst over the 41 points) and
+    7.5e-3 m/s, against a rise of the centre of mass of about 1 m and a take-off speed of 4.5 m/s;
+    the bounds are about 4x those (the error falls with N: 2.9e-4 m at N = 40)."""
+    sol, model = flight
+    t = collocation_times(sol)
+    tr = sol.trajectory(t)
+    c, v = model.point("com", tr["q"], tr["qd"])
+    ballistic = c[0] + v[0] * t[:, None] + 0.5 * np.array([0.0, -model.gravity]) * t[:, None] ** 2
+    assert np.abs(c - ballistic).max() < 1e-2
+    # the velocity too: c'(t) = c'(0) - g t e_y
+    vb = v[0] + np.array([0.0, -model.gravity]) * t[:, None]
+    assert np.abs(v - vb).max() < 3e-2
+
+
+def test_angular_momentum_is_constant_at_the_element_ends(flight):
+    """H = model.momentum(q, q')[:, 2] about the centre of mass at the element ends. Its drift
+    falls like h^4 there (relative 4.1e-4, 3.8e-5, 2.8e-6, 1.7e-7 at N = 20, 40, 80, 160,
+    docs/somersault.md, one local optimum warm-started along N); measured here at N = 20 from the
+    file's guess (another local optimum, with a deeper tuck): 6.4e-4. The bound 3e-3 is about 5x
+    that, far below what a wrong momentum would give (a torque of 1 N m acting on the whole body
+    for the 0.96 s flight changes H by 1 kg m^2/s, 2e-2 of H = 50 kg m^2/s)."""
+    sol, model = flight
+    tr = sol.trajectory(np.asarray(sol.knots, float))
+    H = model.momentum(tr["q"], tr["qd"])[:, 2]
+    assert H.min() > 0  # counter-clockwise: a backward somersault facing +x
+    drift = (H.max() - H.min()) / np.abs(H).max()
+    assert drift < 3e-3, drift
+    # ocframe's physics report says the same on the saved grid (a coarser measure: qd between
+    # the collocation points is the quadratic interpolant).
+    phys = sol.extra["physics"]["flight"]
+    assert len(phys) == 1 and math.isclose(phys[0]["angular_momentum"]["mean"], H.mean(), rel_tol=1e-2)

@@ -435,7 +435,7 @@ class OcframeNLP(NLP):
 
     # ---- scaling -------------------------------------------------------------------------------
     # Variables: Pyomo's ``scaling_factor`` suffixes (ocframe sets them for the pointwise torques and
-    # auxiliaries: see ocframe._transcription.set_scaling). Constraints and objective: a suffix value
+    # auxiliaries: see ocframe.transcription.set_scaling). Constraints and objective: a suffix value
     # where given, else Ipopt's own gradient-based rule (largest scaled gradient entry at most
     # MAX_GRADIENT at the starting point) computed here, because user scaling replaces Ipopt's.
     MAX_GRADIENT = 100.0

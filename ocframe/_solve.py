@@ -23,7 +23,7 @@ from ._guess import guess_trajectory
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
-from ._transcription import (Transcription, add_contribution, add_dynamics, drop_unused_jerk,
+from .transcription import (Transcription, add_contribution, add_dynamics, drop_unused_jerk,
                              set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
 
@@ -58,7 +58,7 @@ def _call(fn, ctx, options, where):
 
 
 def build(problem: Problem, guess=None) -> Built:
-    """The Pyomo model of a problem (see ocframe._transcription for its layout)."""
+    """The Pyomo model of a problem (see ocframe.transcription for its layout)."""
     t0 = time.perf_counter()
     model = load_model(problem.model_path)
     ctx = Context(model, problem.duration, parameters=problem.parameters,

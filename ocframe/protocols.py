@@ -11,8 +11,12 @@ or an instance -- with these attributes:
     declared option (given or default), already checked.
 
 ``ocframe.parameterizations``
-    ``name``, ``description``, ``options``, and
-    ``build(ctx: Context, options: dict) -> ocframe.Transcription`` (see ``ocframe._transcription``).
+    ``name``, ``description``, ``options``, ``capabilities`` (a set: ``"underactuated"`` -- it
+    holds every row of the equations of motion at its points, so passive coordinates and contact
+    forces may be posed; ``"free-duration"`` -- it makes ``ctx.duration_bounds`` a variable;
+    ``"refine"`` -- it takes ``extra_times``), and
+    ``build(ctx: Context, options: dict) -> ocframe.transcription.Transcription``, built from the
+    public names of :mod:`ocframe.transcription` only (see docs/plugins.md).
 
 ``ocframe.checkers``
     ``name``, ``description``, ``options``, and ``check(solution, options: dict) -> dict``

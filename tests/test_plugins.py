@@ -355,3 +355,22 @@ def test_check_options_directly():
         check_options(plugin, {"gain": True}, "here")
     with pytest.raises(OcframeError, match=r"option 'span': expected a pair \[lower, upper\].* in rad, given \[1\.0\]"):
         check_options(plugin, {"gain": 1.0, "span": [1.0]}, "here")
+
+
+def test_standard_plugins_use_public_names_only():
+    """A third party writes any plugin -- a parameterization too -- against the public API: the
+    standard plugins import nothing from ocframe's private modules (ocframe._*)."""
+    import ast
+
+    plugdir = Path(__file__).resolve().parents[1] / "plugins" / "ocframe_std"
+    bad = []
+    for path in sorted(plugdir.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            mods = []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            bad += [f"{path.name}: {m}" for m in mods if m.startswith("ocframe.") and
+                    any(part.startswith("_") for part in m.split(".")[1:])]
+    assert not bad, bad

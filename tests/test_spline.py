@@ -1,4 +1,4 @@
-"""Property tests of the C³ quartic spline (paper section 4.1, ocframe._spline)."""
+"""Property tests of the C³ quartic spline (paper section 4.1, ocframe.spline)."""
 from math import factorial
 
 import numpy as np
@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ocframe import OcframeError
-from ocframe._spline import (
+from ocframe.spline import (
     basis,
     coefficient_map,
     fit,

@@ -19,9 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pyomo.environ as pyo
 
-from ocframe._guess import guess_trajectory
-from ocframe._pointwise import add_constraint_family
-from ocframe._transcription import Transcription, add_pointwise_variables
+from ocframe.transcription import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory
 from ocframe.protocols import Option, Plugin
 
 

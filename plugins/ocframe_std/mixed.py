@@ -5,7 +5,7 @@ like any plugin would), so a change to either shows up here.
 """
 from __future__ import annotations
 
-from ocframe import _registry
+from ocframe import load_plugin
 from ocframe.protocols import Contribution, Option, Plugin
 
 
@@ -15,8 +15,8 @@ def build(ctx, opts):
         raise ctx.error("alpha", f"expected a weight in [0, 1], given {alpha}")
     if opts["E_ref"] <= 0:
         raise ctx.error("E_ref", f"expected a positive energy in J, given {opts['E_ref']}")
-    sthenic = _registry.load("costs", "sthenic")
-    energetic = _registry.load("costs", "energetic")
+    sthenic = load_plugin("costs", "sthenic")
+    energetic = load_plugin("costs", "energetic")
     s = sthenic.build(ctx, {"weights": opts["weights"], "S": opts["S"]})
     for term in s.terms:
         term.coefficient *= alpha

@@ -81,12 +81,12 @@ def _cost_weights(solution, options):
 
 
 def _weights_from_spec(plugin_name, opts, ctx, solution):
-    from ocframe import _registry
+    from ocframe import load_plugin
     from ocframe.protocols import check_options
 
     if plugin_name not in ("energetic", "sthenic", "mixed"):
         return None
-    plugin = _registry.load("costs", plugin_name)
+    plugin = load_plugin("costs", plugin_name)
     opts = check_options(plugin, opts, "pmp-bang-off-bang")
     n = len(solution.joint_names)
     if ctx is None:

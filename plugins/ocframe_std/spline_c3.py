@@ -17,9 +17,8 @@ from __future__ import annotations
 import numpy as np
 import pyomo.environ as pyo
 
-from ocframe import _spline
-from ocframe._guess import guess_trajectory
-from ocframe._transcription import Transcription, add_pointwise_variables
+from ocframe import spline as _spline
+from ocframe.transcription import Transcription, add_pointwise_variables, guess_trajectory
 from ocframe.protocols import Option, Plugin
 
 

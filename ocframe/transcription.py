@@ -1,5 +1,12 @@
 """From a problem to one Pyomo model: the parameterization's time points, then every plugin's rows.
 
+The public part -- what a parameterization plugin needs (docs/plugins.md, "Writing a
+parameterization") -- is :class:`Transcription`, :func:`add_pointwise_variables`,
+:func:`guess_trajectory` (the problem's initial guess as functions of time) and
+:func:`add_constraint_family` (rows over any grouping of variables, e.g. the elements of a
+collocation whose equations are nonlinear, compiled once and evaluated vectorized). The rest is
+ocframe's own assembly.
+
 A parameterization plugin returns a :class:`Transcription`: a ``pyomo.environ.ConcreteModel``
 holding, at each of its P time points p, ``q[p, j]``, ``qd[p, j]``, ``qdd[p, j]`` and ``tau[p, j]``
 -- variables linked to its own parameters by linear constraints (the collocation equations) or
@@ -25,8 +32,11 @@ import pyomo.environ as pyo
 import sympy as sp
 
 from ._errors import OcframeError
+from ._guess import guess_trajectory
 from ._pointwise import add_constraint_family, add_integral_family
 from .protocols import AT, Contribution, Context
+
+__all__ = ["Transcription", "add_pointwise_variables", "guess_trajectory", "add_constraint_family"]
 
 
 @dataclass

@@ -478,13 +478,13 @@ def _sample(built, t):
         # Known at the points, like the torques: interpolated as the torques are, so that a
         # fixed root's wrench and a floating root's contact forces read the same between points.
         m = tr.model
-        z = [np.array([[pyo.value(v[p, j]) for j in range(len(built.ctx.q))] for p in range(len(tr.times))])
+        z = [np.array([[pyo.value(v[p, j]) for j in range(len(built.ctx.q))] for p in tr.sets["dynamics"]])
              for v in (m.q, m.qd, m.qdd)]
         out["wrench"] = tr.interpolate(model.root_wrench(*z), t)
     # Auxiliaries a plugin labels (contact forces) through the parameterization's interpolant.
     for name, (spec, contrib, fams) in built.contributions.items():
         for aux in contrib.auxiliaries:
-            if not aux.labels or tr.interpolate is None or len(tr.sets[aux.at]) != len(tr.times):
+            if not aux.labels or tr.interpolate is None or aux.at != "dynamics":
                 continue
             var = tr.model.component(name).component(f"aux_{aux.name}")
             vals = np.array([[pyo.value(var[i, k]) for k in range(len(aux.symbols))]

@@ -63,12 +63,25 @@ class Transcription:
     # A free duration's Pyomo variable (None when the duration is fixed). ``times`` and ``weights``
     # are then those of the guessed duration; ocframe scales them by T / T_guess.
     duration_var: object = None
+    # Interpolated points: p -> {"q": [...], "qd": [...], "qdd": [...], "tau": [...], "qddd": [...]}
+    # of Pyomo objects (linear Expressions of the parameterization's variables) used instead of
+    # q[p, j], ... at that point; and p -> (indices of "dynamics" points, coefficients): how a
+    # quantity known at those points (an auxiliary declared there, e.g. a contact force) is
+    # interpolated at p.
+    expressions: dict = field(default_factory=dict)
+    between: dict = field(default_factory=dict)
 
     def point_vars(self, ctx: Context, p: int) -> dict:
         m = self.model
         out = {}
-        for syms, var in ((ctx.q, m.q), (ctx.qd, m.qd), (ctx.qdd, m.qdd), (ctx.tau, m.component("tau")),
-                          (ctx.qddd, m.component("qddd"))):
+        special = self.expressions.get(p)
+        for key, syms, var in (("q", ctx.q, m.component("q")), ("qd", ctx.qd, m.component("qd")),
+                               ("qdd", ctx.qdd, m.component("qdd")), ("tau", ctx.tau, m.component("tau")),
+                               ("qddd", ctx.qddd, m.component("qddd"))):
+            if special is not None:
+                if key in special and (key != "qddd" or var is not None):
+                    out.update(zip(syms, special[key]))
+                continue
             if var is None:
                 continue
             for j in range(len(syms)):
@@ -121,6 +134,11 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         _initialize(var, aux, pts, symbols, ctx, tr)
         for i, p in enumerate(pts):
             tr.aux.setdefault(int(p), {}).update({s: var[i, k] for k, s in enumerate(aux.symbols)})
+        if aux.at == "dynamics" and tr.between:  # along the interpolant at the interpolated points
+            pos = {int(p): i for i, p in enumerate(pts)}
+            for p, (idx, coef) in tr.between.items():
+                tr.aux.setdefault(int(p), {}).update({s: sum(float(c) * var[pos[int(i)], k] for i, c in zip(idx, coef)
+                                                             if c != 0.0) for k, s in enumerate(aux.symbols)})
         ctx_syms = tuple(aux.symbols)
         symbols = symbols + ctx_syms
     fams = []
@@ -219,6 +237,9 @@ def drop_unused_jerk(tr: Transcription):
     if var is None:
         return
     jerk = {id(x) for x in var.values()}
+    interpolated = m.component("qddd_i")  # the jerk at interpolated points (collocation)
+    if interpolated is not None:
+        jerk |= {id(x) for x in interpolated.values()}
     used = any(id(v) in jerk
                for comp in m.component_objects((pyo.Constraint, pyo.Expression), descend_into=True)
                if getattr(comp, "_ocframe_family", None) is not None

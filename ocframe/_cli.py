@@ -77,6 +77,8 @@ def _print_solution(sol, out):
                 print(f"    {describe_violation(name, v)}")
             else:
                 print(f"    {name}: {v.get('relative', 0):.2e} relative")
+    for w in sol.extra.get("warnings", []) or []:
+        print(f"  WARNING: {w}")
     if isinstance(sol.extra.get("physics"), dict):
         from .physics import summary_lines
 

@@ -38,6 +38,8 @@ DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes", "
 DEFAULT_LIMITED_MEMORY = {"hessian_approximation": "limited-memory", "limited_memory_max_history": 3}
 
 SAMPLES_PER_INTERVAL = 50
+#: Dense-mode refinement rounds when [solver] refine is not given.
+DEFAULT_REFINE = 5
 
 
 @dataclass
@@ -230,19 +232,24 @@ def _knots_start(problem, guess, progress):
 def _refine(problem, built, sol, progress, base_iterations=0):
     """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
     by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
-    solve again from the previous solution (at most ``refine`` rounds). Needs a parameterization
-    with the "refine" capability (an ``extra_times`` option) in a mode where path points are dense."""
-    rounds = int(problem.solver.get("refine", 0))
+    solve again from the previous solution (at most ``refine`` rounds, 5 unless ``[solver] refine``
+    says otherwise: dense mode means what it says). Needs a parameterization with the "refine"
+    capability (an ``extra_times`` option) in a mode where path points are dense. With a free
+    duration the points are kept as fractions of it, and each round starts from the last optimal
+    duration."""
+    rounds = int(problem.solver.get("refine", DEFAULT_REFINE))
     tol = float(problem.solver.get("refine_tol", 1e-6))
     plugin = _registry.load("parameterizations", problem.parameterization.plugin)
     if rounds <= 0 or "refine" not in getattr(plugin, "capabilities", ()):
         return sol
     if problem.parameterization.options.get("mode", "knots") != "dense":
         return sol
-    added = list(problem.parameterization.options.get("extra_times", []))
+    T0 = problem.duration
+    added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
     history = []
     for k in range(rounds):
-        times = sorted({round(t, 12) for t in sol._violating_times(tol)} - {round(t, 12) for t in added})
+        times = sorted({round(t / sol.duration, 12) for t in sol._violating_times(tol)}
+                       - {round(s, 12) for s in added})
         history.append({"round": k, "max_relative_violation": max(
             (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times),
             "iterations": sol.iterations - base_iterations - sum(h["iterations"] for h in history),
@@ -251,7 +258,9 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         if not times or sol.status not in (0, 1):
             break
         added = sorted(added + times)
-        problem.parameterization.options["extra_times"] = added
+        if problem.duration_bounds is not None:
+            problem.duration = sol.duration
+        problem.parameterization.options["extra_times"] = [s * problem.duration for s in added]
         built = build(problem, guess=sol)
         new = solve_built(built, progress=progress)
         _count_earlier(new, sol)
@@ -367,6 +376,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
             for k, v in (extra or {}).items():
                 if k.startswith("violation:"):
                     violations[k.split(":", 1)[1]] = v
+                elif k.startswith("warning:"):
+                    sol.extra.setdefault("warnings", []).append(v)
                 else:
                     sol.costs[k] = v
     sol.violations = violations
@@ -374,6 +385,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     sol._violation_rows = (np.asarray(traj["t"]), worst)
     sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
+    sol.extra["cost"] = {"plugin": built.problem.cost.plugin, "options": dict(built.problem.cost.options)}
     sol.extra["model_path"] = str(model.path)
     if built.problem.duration_bounds is not None:
         sol.extra["duration_bounds"] = list(built.problem.duration_bounds)

@@ -437,7 +437,26 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
 
 
 # ---------------------------------------------------------------------------------- tables
+class _Violation(dict):
+    """A family's largest violation: the relative figure in table.csv, the value in its unit and
+    where in table.md ("-215 N @ 0.32 s"; "held" when within 1e-6 relative)."""
+
+    def csv(self):
+        return _fmt(self.get("relative"), 8)
+
+    def md(self):
+        rel = self.get("relative")
+        if rel is None:
+            return ""
+        if rel <= 1e-6 or "value" not in self:
+            return "held" if rel <= 1e-6 else _fmt(rel)
+        unit = f" {self['unit']}" if self.get("unit") else ""
+        return f"{self['value']:.3g}{unit} @ {self['t']:.3g} s"
+
+
 def _fmt(v, digits=4) -> str:
+    if isinstance(v, _Violation):
+        return v.csv() if digits > 4 else v.md()
     if v is None or isinstance(v, str):
         return "" if v is None else v
     if isinstance(v, bool):
@@ -485,7 +504,7 @@ def _row(st: _State, sweep: Sweep, cost_keys, report_keys, families) -> dict:
     row["total_s"] = sum(_num(s.get("wall_time_s"), 0.0) for s in starts) if starts else None
     viol = rec.get("violations", {}) or {}
     for fam in families:
-        row[f"viol:{fam}"] = (viol.get(fam) or {}).get("relative")
+        row[f"viol:{fam}"] = _Violation(viol.get(fam) or {})
     row["starts"] = len(starts) if starts else None
     best = info.get("best_start")
     if best is not None:
@@ -519,8 +538,10 @@ def write_table(out: Path, sweep: Sweep, states, report_keys=()):
              + (f", continuation along `{sweep.continuation}`" if sweep.continuation else "")
              + f", {sweep.starts} cold start(s) per point"
              + (f", fixed {', '.join(f'{k} = {v!r}' for k, v in sweep.fixed.items())}" if sweep.fixed else "")
-             + ". `viol` columns: largest relative violation of each path-constraint family on 50 "
-               "points per subinterval; `wall_s`: the best start's Ipopt time, `total_s`: all starts.",
+             + ". `viol` columns: the largest violation of each path-constraint family on 50 "
+               "points per subinterval, the constraint's value in its unit and when (\"held\": within "
+               "1e-6 relative; table.csv gives the relative figures); `wall_s`: the best start's Ipopt "
+               "time, `total_s`: all starts.",
              "",
              "| " + " | ".join(short) + " |",
              "|" + "|".join("---" for h in header) + "|"]

@@ -90,7 +90,26 @@ def test_loaded_solution_same_report(bang, tmp_path):
     assert r2["joints"]["x"]["switch_times"] == pytest.approx(r["joints"]["x"]["switch_times"], abs=1e-3)
     assert r2["joints"]["x"]["bang_off_bang_fraction"] == pytest.approx(
         r["joints"]["x"]["bang_off_bang_fraction"], abs=0.01)
-    # cost weights inferred from the split multipliers when solution.json lacks the cost options
+    assert r2["pmp"]["weights_source"] == "cost plugin 'mixed'"  # solution.json keeps the cost
+    assert r2["pmp"]["xi_effective"][0] == pytest.approx(1.0, rel=1e-3)
+    assert r2["joints"]["x"]["pmp_agreement"] >= 0.9
+
+
+def test_weights_inferred_without_the_cost_options(tmp_path):
+    """An older solution.json without the cost: the weights come from the split multipliers. Done
+    with Simpson quadrature, where the point relation lambda_p = w_p l'(tau_p) is exact (with Gauss
+    points along the interpolants it holds only on average over the element)."""
+    path = tmp_path / "bang.toml"
+    path.write_text(PROBLEM.read_text().replace('model = "rotor.toml"', f'model = "{DATA / "rotor.toml"}"')
+                    .replace('N = "$N"', 'N = "$N"\nquadrature = "simpson"'))
+    sol = solve(path, overrides={"alpha": 0.0, "N": N})
+    d = sol.save(tmp_path / "bang")
+    saved = json.loads((d / "solution.json").read_text())
+    saved.pop("cost")
+    (d / "solution.json").write_text(json.dumps(saved))
+    plugin, opts = _checker()
+    r2 = plugin.check(Solution.load(d), opts)
+    assert r2["pmp"]["weights_source"].startswith("inferred")
     assert r2["pmp"]["xi_effective"][0] == pytest.approx(1.0, rel=1e-3)
     assert r2["joints"]["x"]["pmp_agreement"] >= 0.9
 

@@ -53,13 +53,36 @@ def test_floating_root_rows_are_newtons_law(floating_gymnast, z):
                                fixed.inverse_dynamics(q[3:], qd[3:], qdd[3:]), rtol=1e-10, atol=1e-8)
 
 
+class _OnFloatingBase:
+    """A fixed-root solution as a guess for the floating-base gymnast: the hand at rest at O."""
+
+    def __init__(self, sol):
+        self.sol, self.duration = sol, sol.duration
+
+    def trajectory(self, t):
+        tr = self.sol.trajectory(t)
+        zero = np.zeros((len(tr["q"]), 3))
+        return {k: np.hstack([zero, tr[k]]) for k in ("q", "qd", "qdd")}
+
+
 def test_floating_handstand_equals_the_fixed_root_one():
     """The same problem both ways (the same --set values), from the same guess: free.toml on
-    collocation, and floating.toml whose hand the contact plugin holds at O1 and A0."""
+    collocation, and floating.toml whose hand the contact plugin holds at O1 and A0. The common
+    guess is the fixed-root optimum, re-solved both ways with a small initial barrier: from the
+    file's guess, Ipopt's paths through the two formulations can end in different local optima
+    of this non-convex problem (measured: N = 20, J = 1.3959 fixed, 1.4156 floating)."""
+    from ocframe._problem import load_problem
+
     over = {"N": 20, "alpha": 1.0, "mode": "knots"}
-    fixed = solve(HANDSTAND / "free.toml", overrides={**over, "scheme": "collocation"})
-    floating = solve(HANDSTAND / "floating.toml", overrides=over)
-    assert fixed.success and floating.success
+    warm = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
+    start = solve(HANDSTAND / "free.toml", overrides={**over, "scheme": "collocation"})
+    pa = load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})
+    pb = load_problem(HANDSTAND / "floating.toml", over)
+    for p in (pa, pb):
+        p.solver["ipopt"] = dict(warm)
+    fixed = solve(pa, guess=start)
+    floating = solve(pb, guess=_OnFloatingBase(start))
+    assert start.success and fixed.success and floating.success
     assert abs(floating.objective - fixed.objective) <= 1e-4 * abs(fixed.objective)
     a, b = fixed.trajectory(), floating.trajectory()  # the saved grid
     np.testing.assert_allclose(b["F_y_O1"], a["N_O1"], atol=1e-2)

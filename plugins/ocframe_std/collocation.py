@@ -1,158 +1,286 @@
 """Direct collocation, Hermite-Simpson (separated form), with q and q' as first-order states.
 
-N elements of length h; time points are the element ends (nodes) and midpoints, P = 2N + 1. At every
-point Pyomo holds q, q', q'' and tau; the collocation equations are linear,
+N elements (equal, or the fractions of ``mesh``) of lengths h_k; the collocation points are the
+element ends (nodes) and midpoints, 2N + 1 of them. There Pyomo holds q, q', q'' and tau as
+variables; the collocation equations are linear,
 
     q_{k+1} = q_k + h/6 (q'_k + 4 q'_m + q'_{k+1}),   q_m = (q_k + q_{k+1})/2 + h/8 (q'_k - q'_{k+1}),
 
-and the same for q' with q''; the dynamics are the inverse-dynamics residuals
-M(q) q'' + C(q, q') + G(q) - tau = 0 at every point (added by ocframe). Costs integrate by
-Simpson's rule. q'' is a variable of its own, never a second derivative of q: velocity continuity
+and the same for q' with q''; the equations of motion hold at every collocation point (added by
+ocframe). q'' is a variable of its own, never a second derivative of q: velocity continuity
 between elements holds by construction.
 
+Between the collocation points the solution is what the scheme itself says it is: q', q'', tau
+(and contact forces) the quadratic of the element through its three values, q the integral of q'
+(a cubic). At *interpolated points* -- times inside the elements where the problem evaluates
+something -- q, q', q'', tau are linear Pyomo Expressions of the element's variables along those
+interpolants:
+
+* the cost integrals use ``quadrature = "gauss"`` (the default): ``gauss_points`` Gauss-Legendre
+  points per element, so an integrand such as |q' tau| is integrated along the interpolants, the
+  same functions the dense-grid check evaluates, and the optimizer cannot make it vanish at the
+  collocation points and work between them. ``"simpson"`` integrates on the collocation points
+  (Simpson's rule), the classical transcription;
+* in ``mode = "dense"``, path constraints hold at the collocation points, ``dense_points`` more
+  per element (none by default) and the ``extra_times`` that dense-mode refinement adds where the
+  50-points-per-element check finds them violated.
+
 A free duration (``duration = { guess, lower, upper }`` in the problem) makes T a variable: the
-collocation equations, with h = T / N, become one compiled family over the elements (bilinear in
-T and the derivatives), and ocframe scales the cost integrals and times by T / T_guess.
+collocation equations, with h_k = T f_k, become one compiled family over the elements (bilinear in
+T and the derivatives), q at interpolated points a variable pinned by one more family, and ocframe
+scales the cost integrals and times by T / T_guess.
 """
 from __future__ import annotations
 
 import numpy as np
 import pyomo.environ as pyo
+import sympy as sp
 
-from ocframe.transcription import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory
 from ocframe.protocols import Option, Plugin
+from ocframe.transcription import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory
 
 
-def _quadratic(t, t0, h, y0, ym, y1):
-    """Quadratic through (t0, y0), (t0 + h/2, ym), (t0 + h, y1), and its integral from t0."""
-    s = ((t - t0) / h)[:, None]
-    l0, lm, l1 = 2 * (s - 0.5) * (s - 1), -4 * s * (s - 1), 2 * s * (s - 0.5)
-    i0 = h * (2 * s**3 / 3 - 1.5 * s**2 + s)
-    im = h * (-4 * s**3 / 3 + 2 * s**2)
-    i1 = h * (2 * s**3 / 3 - 0.5 * s**2)
-    return l0 * y0 + lm * ym + l1 * y1, i0 * y0 + im * ym + i1 * y1
+def _basis(s):
+    """At element fractions s: the quadratic Lagrange basis on (0, 1/2, 1), its integral from 0
+    (to multiply by h) and its derivative in s (to divide by h); each (len(s), 3)."""
+    s = np.asarray(s, float)[:, None]
+    lag = np.hstack([2 * (s - 0.5) * (s - 1), -4 * s * (s - 1), 2 * s * (s - 0.5)])
+    integral = np.hstack([2 * s**3 / 3 - 1.5 * s**2 + s, -4 * s**3 / 3 + 2 * s**2, 2 * s**3 / 3 - 0.5 * s**2])
+    slope = np.hstack([4 * s - 3, -8 * s + 4, 4 * s - 1])
+    return lag, integral, slope
 
 
-def _element_equations(ctx, n):
-    """The four collocation equations of one element per coordinate with the duration T a
-    variable (h = T / N makes them bilinear): SymPy rows in fresh symbols of the element's points."""
-    sp = __import__("sympy")
+def _mesh(ctx, opts):
+    N = opts["N"]
+    if N < 1:
+        raise ctx.error("N", f"expected a number of elements >= 1, given {N}")
+    mesh = opts["mesh"]
+    if mesh is None or mesh == []:
+        return np.linspace(0.0, 1.0, N + 1)
+    f = np.asarray([mesh] if isinstance(mesh, float) else mesh, float)
+    if len(f) != N + 1 or f[0] != 0.0 or f[-1] != 1.0 or np.any(np.diff(f) <= 0):
+        raise ctx.error("mesh", f"expected N + 1 = {N + 1} increasing fractions of the duration from 0 to 1 "
+                                f"(the element ends), given {list(f)}")
+    return f
+
+
+def _element_rows(n):
+    """The four collocation equations of one element per coordinate, h = T f (T the duration
+    symbol, f the element's fraction, a parameter): SymPy rows in fresh symbols of its points."""
     names = [f"{v}{k}_{j}" for v in ("q", "v", "a") for k in "0m1" for j in range(n)]
     sym = dict(zip(names, sp.symbols(names)))
-    T, N = ctx.duration_symbol, sp.Symbol("N_elements")
+    T, f = sp.symbols("T_duration f_element")
     rows = []
     for x, d in (("q", "v"), ("v", "a")):
         for j in range(n):
             x0, xm, x1 = (sym[f"{x}{k}_{j}"] for k in "0m1")
             d0, dm, d1 = (sym[f"{d}{k}_{j}"] for k in "0m1")
-            rows.append(x1 - x0 - T / (6 * N) * (d0 + 4 * dm + d1))
-            rows.append(xm - (x0 + x1) / 2 - T / (8 * N) * (d0 - d1))
-    return rows, sym, N
+            rows.append(x1 - x0 - T * f / 6 * (d0 + 4 * dm + d1))
+            rows.append(xm - (x0 + x1) / 2 - T * f / 8 * (d0 - d1))
+    return rows, sym, T, f
 
 
 def build(ctx, opts):
-    N, T, n = opts["N"], ctx.duration, len(ctx.q)
-    if N < 1:
-        raise ctx.error("N", f"expected a number of elements >= 1, given {N}")
+    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
+    frac = _mesh(ctx, opts)
+    N = len(frac) - 1
+    ends = frac * T
+    h = np.diff(ends)
     free = ctx.duration_bounds is not None
-    h = T / N
     P = 2 * N + 1
-    times = np.linspace(0.0, T, P)
+    ctimes = np.empty(P)
+    ctimes[0::2], ctimes[1::2] = ends, (ends[:-1] + ends[1:]) / 2
     nodes = np.arange(0, P, 2)
-    weights = np.zeros(P)
-    weights[nodes] = h / 3
-    weights[[0, P - 1]] = h / 6
-    weights[1::2] = 2 * h / 3
     m = pyo.ConcreteModel(name="collocation")
     # No jerk with a free duration: its equations would be nonlinear in T as well.
     add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
-    E, J = range(N), range(n)
+    J = range(n)
+
+    # ---- interpolated points: (time, element) -----------------------------------------------
+    if opts["quadrature"] == "gauss":
+        g = opts["gauss_points"]
+        if g < 1:
+            raise ctx.error("gauss_points", f"expected a number of points >= 1, given {g}")
+        x, w = np.polynomial.legendre.leggauss(g)
+        ms = opts["gauss_intervals"]
+        if ms < 1:
+            raise ctx.error("gauss_intervals", f"expected a number of sub-intervals >= 1, given {ms}")
+        # composite rule: ms sub-intervals per element, g points each (a kink of |q' tau| then
+        # costs the rule only its own small sub-interval)
+        s_el = ((np.arange(ms)[:, None] + (x[None, :] + 1) / 2) / ms).ravel()
+        w_el = np.tile(w / 2 / ms, ms)
+        tq = (ends[:-1, None] + s_el[None, :] * h[:, None]).ravel()
+        wq = (w_el[None, :] * h[:, None]).ravel()
+    else:
+        tq, wq = np.zeros(0), np.zeros(0)
+    extra = np.zeros(0)
+    if opts["mode"] == "dense":
+        k = opts["dense_points"]
+        if k > 0:
+            s = np.arange(1, k + 1) / (k + 1)
+            extra = (ends[:-1, None] + s[None, :] * h[:, None]).ravel()
+        if opts["extra_times"]:
+            more = np.atleast_1d(np.asarray(opts["extra_times"], float))
+            if more.min() < 0 or more.max() > T:
+                raise ctx.error("extra_times", f"expected times in [0, {T}]")
+            extra = np.concatenate([extra, more])
+        have = np.concatenate([ctimes, tq])
+        keep = []
+        for t in extra:  # skip times that are points already
+            if np.min(np.abs(have - t)) > 1e-9 * T and all(abs(t - u) > 1e-9 * T for u in keep):
+                keep.append(t)
+        extra = np.asarray(keep)
+    vt = np.concatenate([tq, extra])
+    elem = np.clip(np.searchsorted(ends, vt, side="right") - 1, 0, N - 1)
+    s = (vt - ends[elem]) / h[elem]
+    lag, integ, slope = _basis(s)
+    V = len(vt)
+    times = np.concatenate([ctimes, vt])
+    weights = np.concatenate([np.zeros(P), wq])
+    if opts["quadrature"] == "simpson":
+        weights[:P] = 0.0
+        for k in range(N):
+            weights[2 * k] += h[k] / 6
+            weights[2 * k + 1] += 2 * h[k] / 3
+            weights[2 * k + 2] += h[k] / 6
+
+    # ---- collocation equations ----------------------------------------------------------------
     if free:
         lo, hi = ctx.duration_bounds
         m.T = pyo.Var(bounds=(lo, hi), initialize=T)
-        rows, sym, Nsym = _element_equations(ctx, n)
-        rows = [r.subs(Nsym, N) for r in rows]
-        symbols = list(sym.values()) + [ctx.duration_symbol]
+        rows, sym, Tsym, fsym = _element_rows(n)
+        rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
         def element_vars(p):  # p: the first node of the element
-            k = p // 2
             out = {ctx.duration_symbol: m.T}
             for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
                 for off, tag in ((0, "0"), (1, "m"), (2, "1")):
                     for j in J:
-                        out[sym[f"{v}{tag}_{j}"]] = var[2 * k + off, j]
+                        out[sym[f"{v}{tag}_{j}"]] = var[p + off, j]
             return out
 
-        add_constraint_family(m, "collocation", rows, symbols, element_vars, (), np.zeros((N, 0)),
-                              0.0, 0.0, nodes[:-1], labels=[f"{e}_{j}" for e in ("simpson_q", "hermite_q")
-                                                             for j in ctx.joint_names]
-                              + [f"{e}_{j}" for e in ("simpson_qd", "hermite_qd") for j in ctx.joint_names])
+        labels = [f"{e}_{j}" for x in ("q", "qd") for j in ctx.joint_names for e in (f"simpson_{x}", f"hermite_{x}")]
+        add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
+                              (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, nodes[:-1], labels=labels)
     else:
         for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
-            m.add_component(f"simpson_{name}", pyo.Constraint(E, J, rule=lambda _, k, j, x=x, dx=dx: (
-                x[2 * k + 2, j] - x[2 * k, j] - h / 6 * (dx[2 * k, j] + 4 * dx[2 * k + 1, j] + dx[2 * k + 2, j]) == 0)))
-            m.add_component(f"hermite_{name}", pyo.Constraint(E, J, rule=lambda _, k, j, x=x, dx=dx: (
-                x[2 * k + 1, j] - (x[2 * k, j] + x[2 * k + 2, j]) / 2 - h / 8 * (dx[2 * k, j] - dx[2 * k + 2, j]) == 0)))
+            m.add_component(f"simpson_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
+                x[2 * k + 2, j] - x[2 * k, j] - h[k] / 6 * (dx[2 * k, j] + 4 * dx[2 * k + 1, j] + dx[2 * k + 2, j]) == 0)))
+            m.add_component(f"hermite_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
+                x[2 * k + 1, j] - (x[2 * k, j] + x[2 * k + 2, j]) / 2 - h[k] / 8 * (dx[2 * k, j] - dx[2 * k + 2, j]) == 0)))
 
         # Jerk: the slope of the quadratic q'' of each element (at an inner node, the mean of the two
         # elements' slopes: q'' is only continuous there).
         def jerk(_, p, j):
             a = m.qdd
             if p % 2:  # midpoint of element k
-                return m.qddd[p, j] == (a[p + 1, j] - a[p - 1, j]) / h
-            left = (a[p - 2, j] - 4 * a[p - 1, j] + 3 * a[p, j]) / h if p > 0 else None
-            right = (-3 * a[p, j] + 4 * a[p + 1, j] - a[p + 2, j]) / h if p < P - 1 else None
+                return m.qddd[p, j] == (a[p + 1, j] - a[p - 1, j]) / h[p // 2]
+            left = (a[p - 2, j] - 4 * a[p - 1, j] + 3 * a[p, j]) / h[p // 2 - 1] if p > 0 else None
+            right = (-3 * a[p, j] + 4 * a[p + 1, j] - a[p + 2, j]) / h[p // 2] if p < P - 1 else None
             slopes = [x for x in (left, right) if x is not None]
             return m.qddd[p, j] == sum(slopes) / len(slopes)
 
         m.jerk = pyo.Constraint(range(P), J, rule=jerk)
-    all_pts = np.arange(P)
-    sets = {"knots": nodes, "quadrature": all_pts, "path": nodes if opts["mode"] == "knots" else all_pts,
-            "initial": np.array([0]), "final": np.array([P - 1]), "all": all_pts, "dynamics": all_pts}
 
-    q, qd, qdd = guess_trajectory(ctx)(times)
+    # ---- values at the interpolated points: linear Expressions along the interpolants ---------
+    def along(var, v, j, c):
+        p0 = 2 * int(elem[v])
+        return sum(float(c[i]) * var[p0 + i, j] for i in range(3) if c[i] != 0.0)
+
+    expressions = {}
+    if V:
+        m.qd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qd, v, j, lag[v]))
+        m.qdd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, lag[v]))
+        m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
+        if free:  # q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family
+            m.q_i = pyo.Var(range(V), J, initialize=0.0)
+            qs = sp.symbols(f"qi q0 v0 vm v1")
+            Tsym, fsym, c0, cm, c1 = ctx.duration_symbol, *sp.symbols("f_el c0 cm c1")
+            row = qs[0] - qs[1] - Tsym * fsym * (c0 * qs[2] + cm * qs[3] + c1 * qs[4])
+            for j in J:
+                def vars_at(v, j=j):
+                    p0 = 2 * int(elem[v])
+                    return {qs[0]: m.q_i[v, j], qs[1]: m.q[p0, j], qs[2]: m.qd[p0, j], qs[3]: m.qd[p0 + 1, j],
+                            qs[4]: m.qd[p0 + 2, j], Tsym: m.T}
+                f_el = (frac[1:] - frac[:-1])[elem]
+                add_constraint_family(m, f"interpolated_q_{j}", [row], list(qs) + [Tsym], vars_at,
+                                      (fsym, c0, cm, c1), np.column_stack([f_el, integ]), 0.0, 0.0,
+                                      np.arange(V), labels=[ctx.joint_names[j]])
+        else:
+            m.q_i = pyo.Expression(range(V), J, rule=lambda _, v, j: m.q[2 * int(elem[v]), j] + along(
+                m.qd, v, j, integ[v] * h[elem[v]]))
+            m.qddd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, slope[v] / h[elem[v]]))
+        for v in range(V):
+            expressions[P + v] = {
+                "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
+                "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
+                **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
+    between = {P + v: (2 * int(elem[v]) + np.arange(3), lag[v]) for v in range(V)}
+
+    allp = np.arange(P + V)
+    by_time = allp[np.argsort(times, kind="stable")]
+    # Dense mode: the collocation points, the dense points and refinement's extra times (the
+    # quadrature points carry the cost only: constraints there would add little between points
+    # already held and make the active sets of bounds degenerate).
+    dense = np.concatenate([np.arange(P), np.arange(P + len(tq), P + V)])
+    sets = {"knots": nodes, "quadrature": np.arange(P, P + len(tq)) if len(tq) else np.arange(P),
+            "path": nodes if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
+            "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
+
+    q, qd, qdd = guess_trajectory(ctx)(ctimes)
     tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
     for p in range(P):
         for j in J:
             m.q[p, j].set_value(float(q[p, j]))
             m.qd[p, j].set_value(float(qd[p, j]))
             m.qdd[p, j].set_value(float(qdd[p, j]))
-        for a in range(len(ctx.tau)):
+        for a in range(na):
             m.tau[p, a].set_value(float(tau[p, a]))
+    if free and V:
+        for v in range(V):
+            for j in J:
+                m.q_i[v, j].set_value(float(q[2 * elem[v], j] + h[elem[v]] * (integ[v] @ qd[2 * elem[v] + np.arange(3), j])))
 
-    def duration():
-        return float(pyo.value(m.T)) if free else T
+    def scale():
+        return float(pyo.value(m.T)) / T if free else 1.0
+
+    def locate(t):
+        c = scale()
+        e = ends * c
+        t = np.clip(np.asarray(t, float), 0.0, e[-1])
+        k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, N - 1)
+        return k, (t - e[k]) / (h[k] * c), h[k] * c
 
     def interpolate(values, t):
-        """The element's quadratic through its node, midpoint and node values."""
-        Tn = duration()
-        hn = Tn / N
-        t = np.clip(np.asarray(t, float), 0.0, Tn)
-        k = np.minimum((t // hn).astype(int), N - 1)
+        """Pointwise values at the collocation points (the "dynamics" set) along the element's
+        quadratic through its node, midpoint and node values."""
         values = np.asarray(values, float)
-        return _quadratic(t, k * hn, hn, values[2 * k], values[2 * k + 1], values[2 * k + 2])[0]
+        k, s, _ = locate(t)
+        lg, _, _ = _basis(s)
+        return sum(lg[:, i:i + 1] * values[2 * k + i] for i in range(3))
 
     def sample(t):
-        Tn = duration()
-        hn = Tn / N
-        t = np.clip(np.asarray(t, float), 0.0, Tn)
-        val = {k: np.array([[pyo.value(v[p, j]) for j in cols] for p in range(P)]).reshape(P, len(cols))
-               for k, v, cols in (("q", m.q, J), ("qd", m.qd, J), ("qdd", m.qdd, J),
-                                  ("tau", m.tau, range(len(ctx.tau))))}
-        k = np.minimum((t // hn).astype(int), N - 1)
-        t0 = k * hn
-        out = {}
-        qd_t, q_int = _quadratic(t, t0, hn, val["qd"][2 * k], val["qd"][2 * k + 1], val["qd"][2 * k + 2])
-        out["q"] = val["q"][2 * k] + q_int
-        out["qd"] = qd_t
-        out["qdd"] = _quadratic(t, t0, hn, val["qdd"][2 * k], val["qdd"][2 * k + 1], val["qdd"][2 * k + 2])[0]
-        out["tau"] = _quadratic(t, t0, hn, val["tau"][2 * k], val["tau"][2 * k + 1], val["tau"][2 * k + 2])[0]
+        val = {key: np.array([[pyo.value(var[p, j]) for j in cols] for p in range(P)]).reshape(P, len(cols))
+               for key, var, cols in (("q", m.q, J), ("qd", m.qd, J), ("qdd", m.qdd, J), ("tau", m.tau, range(na)))}
+        k, s, hk = locate(t)
+        lg, ig, sl = _basis(s)
+        pick = lambda key: [val[key][2 * k + i] for i in range(3)]  # noqa: E731
+        out = {key: sum(lg[:, i:i + 1] * y[i] for i in range(3)) for key, y in
+               (("qd", pick("qd")), ("qdd", pick("qdd")), ("tau", pick("tau")))}
+        qdv = pick("qd")
+        out["q"] = val["q"][2 * k] + hk[:, None] * sum(ig[:, i:i + 1] * qdv[i] for i in range(3))
+        qddv = pick("qdd")
+        out["qddd"] = sum(sl[:, i:i + 1] * qddv[i] for i in range(3)) / hk[:, None]
         return out
 
     info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],
-            "n_points": P}
-    tr = Transcription(m, times, sets, weights, sample, times[nodes], info,
-                       jerk_components=() if free else ("jerk",), interpolate=interpolate)
+            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
+            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
+            **({"gauss_points": opts["gauss_points"], "gauss_intervals": opts["gauss_intervals"]}
+               if opts["quadrature"] == "gauss" else {})}
+    tr = Transcription(m, times, sets, weights, sample, ends, info,
+                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
+                       interpolate=interpolate, expressions=expressions, between=between)
     if free:
         tr.duration_var = m.T
     return tr
@@ -163,11 +291,23 @@ plugin = Plugin(
     description="Hermite-Simpson direct collocation: q, q' states, q'' and tau at nodes and midpoints",
     options={
         "N": Option(20, "number of elements", kind="int"),
-        "mode": Option("dense", "where path constraints apply: 'knots' (element ends) or 'dense' (every point)",
-                       kind="str", choices=("knots", "dense")),
+        "mode": Option("dense", "where path constraints apply: 'knots' (element ends) or 'dense' (collocation, "
+                       "quadrature and dense points, and refinement's extra times)", kind="str",
+                       choices=("knots", "dense")),
+        "quadrature": Option("gauss", "cost integrals: 'gauss' (Gauss-Legendre points along the element's "
+                             "interpolants) or 'simpson' (Simpson's rule on the collocation points)", kind="str",
+                             choices=("gauss", "simpson")),
+        "gauss_points": Option(3, "Gauss-Legendre points per sub-interval for quadrature = 'gauss'", kind="int"),
+        "gauss_intervals": Option(6, "sub-intervals per element of the composite Gauss rule", kind="int"),
+        "dense_points": Option(0, "extra equally spaced constraint points per element in 'dense' mode "
+                               "(refinement adds the violated ones)", kind="int"),
+        "extra_times": Option([], "more constraint times in 'dense' mode (added by refinement)", unit="s",
+                              kind="floats"),
+        "mesh": Option(None, "element ends as N + 1 increasing fractions of the duration from 0 to 1 "
+                       "(default: equal elements)", kind="floats"),
     },
     build=build,
     # Passive coordinates and contact forces: their equations of motion hold at every collocation
-    # point like the others. A free duration: h = T / N with T a variable.
-    capabilities=frozenset({"underactuated", "free-duration"}),
+    # point like the others. A free duration: h = T f with T a variable. Refinement: extra_times.
+    capabilities=frozenset({"underactuated", "free-duration", "refine"}),
 )

@@ -35,6 +35,10 @@ def dense_work(sol, traj, weights, actuated=None):
     return float(np.trapezoid(power, traj["t"]))
 
 
+#: Relative gap between the optimized J_e and its dense-grid value above which the solution warns.
+GAP_WARNING = 0.02
+
+
 def build(ctx, opts):
     w = xi(ctx, opts)
     act = ctx.model.actuated_index
@@ -43,7 +47,12 @@ def build(ctx, opts):
     def report(sol, traj):
         out = {"J_e": dense_work(sol, traj, w, act)}
         if "J_e" in sol.costs:
-            out["J_e_quadrature"] = sol.costs["J_e"]
+            out["J_e_quadrature"] = q = sol.costs["J_e"]
+            gap = abs(out["J_e"] - q) / max(abs(out["J_e"]), 1e-12)
+            if gap > GAP_WARNING:
+                out["warning:J_e"] = (f"J_e as optimized ({q:.6g} J) differs from its value on the 50-point grid "
+                                      f"({out['J_e']:.6g} J) by {100 * gap:.1f} %: the quadrature misses work done "
+                                      "between its points; use more quadrature points or elements")
         return out
 
     if opts["method"] == "smooth":

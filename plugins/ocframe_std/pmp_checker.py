@@ -121,6 +121,17 @@ def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
     xi = np.zeros(n)
     split = solution.multipliers.get("split") or next(
         (v for k, v in solution.multipliers.items() if k.endswith(".split")), None)
+    if split is not None and len(split["t"]) != len(w):
+        # the split at the Gauss points of the elements (quadrature = "gauss"): their weights
+        ts = np.asarray(split["t"], float)
+        info = solution.parameterization or {}
+        g, ms = int(info.get("gauss_points", 0)), int(info.get("gauss_intervals", 1))
+        k = np.asarray(solution.knots, float)
+        if g and len(ts) == g * ms * (len(k) - 1):
+            _, gw = np.polynomial.legendre.leggauss(g)
+            w = (np.tile(gw / 2 / ms, ms)[None, :] * np.diff(k)[:, None]).ravel()
+            pts = solution.trajectory(ts)
+            qd, tau = np.asarray(pts["qd"], float), np.asarray(pts["tau"], float)
     if split is not None and len(split["t"]) == len(w):
         mu = np.asarray(split["values"], float)
         for j in range(n):
@@ -128,13 +139,18 @@ def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
             sel = (power > 1e-3 * max(power.max(), 1e-300)) & (w > 0)
             if sel.any():
                 xi[j] = float(np.median(np.abs(mu[sel, j]) / w[sel]))
+    qd, tau = traj_pts["qd"], traj_pts["tau"]
     c = np.zeros(n)
     for j in range(n):
         x = tau[:, j]
         sel = (np.abs(x) > tol_abs[j]) & (x > lo[j] + tol_abs[j]) & (x < hi[j] - tol_abs[j])
         if sel.any():
             r = y[sel, j] - xi[j] * np.abs(qd[sel, j]) * np.sign(x[sel])
-            c[j] = max(float(np.dot(r, x[sel]) / np.dot(x[sel], x[sel])), 0.0)
+            cj = max(float(np.dot(r, x[sel]) / np.dot(x[sel], x[sel])), 0.0)
+            # an effort weight only if it explains the residual (with Gauss quadrature the
+            # point relation y = l'(tau) is approximate, which a pure work cost leaves as noise)
+            if np.linalg.norm(r - cj * x[sel]) < 0.1 * np.linalg.norm(r):
+                c[j] = cj
     return xi, c
 
 
@@ -212,14 +228,17 @@ def _structure(t, tau, lo, hi, opts, min_arc):
 # ---- costate reconstruction -----------------------------------------------------------------------
 
 def _simpson_weights(times):
-    """Hermite-Simpson quadrature weights of the collocation points (h/6, 4h/6, h/6 per element)."""
-    P = len(times)
-    N = (P - 1) // 2
-    h = (times[-1] - times[0]) / N
-    w = np.zeros(P)
-    w[0::2] = h / 3
-    w[[0, P - 1]] = h / 6
-    w[1::2] = 2 * h / 3
+    """Hermite-Simpson quadrature weights of the collocation points (h/6, 4h/6, h/6 per element,
+    elements of any lengths). They are also the integrals of the points' quadratic Lagrange
+    functions, which is the weight a collocation point's torque carries when the cost is
+    integrated by Gauss points along the element's interpolants: either way lambda_p / w_p is the
+    costate at the point."""
+    t = np.asarray(times, float)
+    h = t[2::2] - t[0:-1:2]
+    w = np.zeros(len(t))
+    w[0:-1:2] += h / 6
+    w[1::2] += 2 * h / 3
+    w[2::2] += h / 6
     return w
 
 
@@ -243,9 +262,7 @@ def costate(solution):
     P = len(t)
     if P != 2 * int(info.get("N", (P - 1) // 2)) + 1 or P < 3:
         return f"dynamics multipliers at {P} points, expected 2N + 1 = {2 * info.get('N', 0) + 1}"
-    built = getattr(solution, "_built", None)
-    w = (np.asarray(built.transcription.weights, float)[np.asarray(built.transcription.sets["dynamics"])]
-         if built is not None else _simpson_weights(t))
+    w = _simpson_weights(t)
     return t, lam / w[:, None], w
 
 

@@ -1,0 +1,100 @@
+"""Bad input and failure, as a new user meets them: one clear error before Ipopt starts, never a
+traceback or a lost result, and a failed solve said to be no optimum."""
+from pathlib import Path
+
+import pytest
+
+from ocframe import OcframeError
+from ocframe._cli import main
+from ocframe._solve import solve
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def _problem(tmp_path, extra="", replace=()):
+    text = (DATA / "double_integrator.toml").read_text().replace('model = "rotor.toml"',
+                                                                 f'model = "{DATA / "rotor.toml"}"')
+    for a, b in replace:
+        text = text.replace(a, b)
+    path = tmp_path / "di.toml"
+    path.write_text(text + extra)
+    return path
+
+
+def test_nan_in_the_guess_is_one_error_before_ipopt(tmp_path, capsys):
+    path = _problem(tmp_path, "[guess]\ninitial = [nan]\n")
+    with pytest.raises(OcframeError, match=r"^di\.toml: \[guess\] initial: expected finite numbers, given \[nan\]; "
+                                           r"replace nan/inf$"):
+        solve(path)
+    assert main(["solve", str(path), "--out", str(tmp_path / "out"), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "ocframe: error: di.toml: [guess] initial: expected finite numbers" in err
+    assert "Traceback" not in err and "iter" not in err
+
+
+def test_nan_in_an_option_names_the_option(tmp_path):
+    path = _problem(tmp_path, replace=[("q = 1.0", "q = nan")])
+    with pytest.raises(OcframeError, match=r"di\.toml: \[\[constraints\]\] #2 \(final-state\): plugin 'final-state', "
+                                           r"option 'q': expected a number or a list of numbers, not nan"):
+        solve(path)
+
+
+def test_out_under_a_file_fails_before_the_solve(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    path = _problem(tmp_path)
+    assert main(["solve", str(path), "--out", str(blocker / "x"), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert f"ocframe: error: --out {blocker / 'x'}: cannot create the output directory" in err
+    assert "solving" not in err  # refused before anything was solved
+
+
+def test_failed_solve_prints_the_last_iterate_not_zero(tmp_path, capsys):
+    text = (DATA / "pendulum_swingup.toml").read_text().replace('model = "pendulum.toml"',
+                                                                f'model = "{DATA / "pendulum.toml"}"')
+    path = tmp_path / "swing.toml"
+    path.write_text(text + "\n[solver.ipopt]\nmax_iter = 2\n")
+    out = tmp_path / "failed"
+    assert main(["solve", str(path), "--out", str(out), "--no-plots"]) == 1
+    text = capsys.readouterr().out
+    assert "success: False" in text and "NOT AN OPTIMUM" in text
+    J = float(next(line.split()[1] for line in text.splitlines() if line.strip().startswith("J ")))
+    assert J != 0.0
+    assert (out / "solution.json").exists() and (out / "trajectory.csv").exists()  # the result is kept
+
+
+FREE = Path(__file__).resolve().parents[1] / "examples" / "handstand" / "free.toml"
+
+
+def _gap(sol):
+    return abs(sol.costs["J_e"] - sol.costs["J_e_quadrature"]) / sol.costs["J_e"]
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.01])
+def test_collocation_work_as_optimized_is_its_dense_grid_value(alpha):
+    """Honest collocation: the energetic criterion the optimizer sees (composite Gauss points along
+    the elements' interpolants) agrees with |q' tau| integrated on the 50-point grid within 2 %
+    (measured 0.4 %); with Simpson's rule on the collocation points it was 20 J against 71 J."""
+    sol = solve(FREE, overrides={"scheme": "collocation", "N": 20, "alpha": alpha, "mode": "knots"})
+    assert sol.success
+    assert _gap(sol) < 0.02
+    assert not sol.extra.get("warnings")
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.01])
+def test_collocation_work_on_the_rotor(alpha):
+    sol = solve(DATA / "bang_rotor.toml", overrides={"alpha": alpha})
+    assert sol.success
+    assert _gap(sol) < 0.02
+    assert sol.costs["J_e"] == pytest.approx((8.0 * (1 - (1 - 0.5) ** 0.5) / 2) ** 2, rel=0.02) if alpha == 0 else True
+
+
+def test_a_gamed_quadrature_is_said(tmp_path):
+    """Simpson's rule on the collocation points lets the optimizer zero q' tau there and work in
+    between: the solution says so."""
+    path = tmp_path / "free.toml"
+    path.write_text(FREE.read_text().replace('mode = "$mode"', 'mode = "$mode"\nquadrature = "simpson"')
+                    .replace('model = "gymnast.toml"', f'model = "{FREE.parent / "gymnast.toml"}"'))
+    sol = solve(path, overrides={"scheme": "collocation", "N": 10, "alpha": 0.0, "mode": "knots"})
+    assert _gap(sol) > 0.02
+    assert any("J_e as optimized" in w for w in sol.extra["warnings"])

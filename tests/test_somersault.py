@@ -62,9 +62,10 @@ def test_one_full_backward_turn_and_landing(flight):
 def test_centre_of_mass_flies_the_parabola(flight):
     """c(t) = c(0) + c'(0) t - g t^2 / 2 e_y at every collocation point. Collocation holds the
     root's equations (m c'' = -m g e_y) there exactly, but c(q) is nonlinear in q: the integration
-    error of Hermite-Simpson remains. Measured at N = 20: 1.25e-3 m (worst over the 41 points) and
-    6.0e-3 m/s, against a rise of the centre of mass of about 1 m and a take-off speed of 4.5 m/s;
-    the bounds are about 8x and 5x those (the error falls with N: 7.8e-5 m at N = 40)."""
+    error of Hermite-Simpson remains. Measured at N = 20 from the file's guess (J = 0.38296):
+    2.6e-3 m (worst over the 41 points) and 9.4e-3 m/s, against a rise of the centre of mass of
+    about 1 m and a take-off speed of 4.5 m/s; the bounds are about 4x and 3x those (1.0e-3 m at
+    N = 40, the file's solution, another local optimum)."""
     sol, model = flight
     t = collocation_times(sol)
     tr = sol.trajectory(t)
@@ -78,11 +79,11 @@ def test_centre_of_mass_flies_the_parabola(flight):
 
 def test_angular_momentum_is_constant_at_the_element_ends(flight):
     """H = model.momentum(q, q')[:, 2] about the centre of mass at the element ends. Its drift
-    falls like h^4 there (relative 1.4e-5, 9.5e-7, 5.9e-8 at N = 40, 80, 160,
-    docs/somersault.md, warm-started along N from N = 40); measured here at N = 20 from the file's
-    guess (the same optimum as N = 40, J = 0.38281): 2.3e-4. The bound 3e-3 is about 13x that, far
-    below what a wrong momentum would give (a torque of 1 N m acting on the whole body for the
-    0.92 s flight changes H by 0.9 kg m^2/s, 2e-2 of H = 43.8 kg m^2/s)."""
+    falls about like h^4 there (relative 2.1e-5 and 1.4e-6 at N = 40 and 80 in one optimum of the
+    resolution study, docs/somersault.md); measured here at N = 20 from the file's guess
+    (J = 0.38296, H = 43.80 kg m^2/s): 3.5e-4. The bound 3e-3 is about 9x that, far below what a
+    wrong momentum would give (a torque of 1 N m acting on the whole body for the 0.92 s flight
+    changes H by 0.9 kg m^2/s, 2e-2 of H = 43.8 kg m^2/s)."""
     sol, model = flight
     tr = sol.trajectory(np.asarray(sol.knots, float))
     H = model.momentum(tr["q"], tr["qd"])[:, 2]

@@ -98,3 +98,16 @@ def test_a_gamed_quadrature_is_said(tmp_path):
     sol = solve(path, overrides={"scheme": "collocation", "N": 10, "alpha": 0.0, "mode": "knots"})
     assert _gap(sol) > 0.02
     assert any("J_e as optimized" in w for w in sol.extra["warnings"])
+
+
+@pytest.mark.parametrize("scheme", ["spline-c3", "collocation"])
+def test_dense_mode_holds_between_points_with_no_other_setting(scheme):
+    """mode = "dense" with no [solver] refine: refinement runs by default, and the state bound
+    holds on the 50-point grid (before: 7.3e-6 relative left with the spline, 1.0e-4 with
+    collocation, which held nothing between its points)."""
+    sol = solve(DATA / "state_constrained.toml", overrides={"scheme": scheme})
+    assert sol.success
+    v = sol.violations["c3_joint_range.q"]
+    assert v["relative"] <= 1e-6
+    assert sol.extra["refinement"] and sol.extra["refinement"][0]["added_points"] > 0
+    assert sol.objective == pytest.approx(4.0, rel=2e-2)  # Bryson-Denham, J = 4

@@ -70,7 +70,7 @@ def test_floating_handstand_equals_the_fixed_root_one():
     collocation, and floating.toml whose hand the contact plugin holds at O1 and A0. The common
     guess is the fixed-root optimum, re-solved both ways with a small initial barrier: from the
     file's guess, Ipopt's paths through the two formulations can end in different local optima
-    of this non-convex problem (measured: N = 20, J = 1.3959 fixed, 1.4156 floating)."""
+    of this non-convex problem (measured: N = 20, J = 1.3959 fixed, 2.1209 floating)."""
     from ocframe._problem import load_problem
 
     over = {"N": 20, "alpha": 1.0, "mode": "knots"}

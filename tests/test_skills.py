@@ -65,7 +65,8 @@ class _OnFloatingBase:
         return {k: np.hstack([zero, tr[k]]) for k in ("q", "qd", "qdd")}
 
 
-def test_floating_handstand_equals_the_fixed_root_one():
+@pytest.mark.parametrize("N", [10, 20])
+def test_floating_handstand_equals_the_fixed_root_one(N):
     """The same problem both ways (the same --set values), from the same guess: free.toml on
     collocation, and floating.toml whose hand the contact plugin holds at O1 and A0. The common
     guess is the fixed-root optimum, re-solved both ways with a small initial barrier: from the
@@ -73,7 +74,7 @@ def test_floating_handstand_equals_the_fixed_root_one():
     of this non-convex problem (measured: N = 20, J = 1.3959 fixed, 2.1209 floating)."""
     from ocframe._problem import load_problem
 
-    over = {"N": 20, "alpha": 1.0, "mode": "knots"}
+    over = {"N": N, "alpha": 1.0, "mode": "knots"}
     warm = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
     start = solve(HANDSTAND / "free.toml", overrides={**over, "scheme": "collocation"})
     pa = load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})

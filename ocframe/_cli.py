@@ -55,7 +55,10 @@ def cmd_model(args):
 
 def _print_solution(sol, out):
     print(f"status: {sol.status_msg} (Ipopt code {sol.status}); success: {sol.success}")
-    if not sol.success:
+    if sol.status == 1:
+        print("  NOT CONVERGED to the requested tolerance (Ipopt's acceptable level): the numbers below "
+              "are those of its last iterate")
+    elif not sol.success:
         print("  NOT AN OPTIMUM: the numbers below are those of Ipopt's last iterate")
     print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
           f"build {sol.build_time_s:.2f} s)")

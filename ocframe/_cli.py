@@ -80,6 +80,10 @@ def _print_solution(sol, out):
                 print(f"    {describe_violation(name, v)}")
             else:
                 print(f"    {name}: {v.get('relative', 0):.2e} relative")
+    mesh = sol.extra.get("mesh_refinement")
+    if mesh:
+        print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
+              f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}")
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
     if isinstance(sol.extra.get("physics"), dict):

@@ -189,12 +189,68 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     built = build(problem, guess)
     sol = solve_built(built, progress=progress)
     if start is None:
-        return _refine(problem, built, sol, progress)
+        return _refine_mesh(problem, _refine(problem, built, sol, progress), progress)
     _count_earlier(sol, start)
     sol = _refine(problem, built, sol, progress, base_iterations=start.iterations)
     sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
                                 "iterations": start.iterations, "wall_time_s": start.wall_time_s,
                                 "used": start.status in (0, 1)}
+    return _refine_mesh(problem, sol, progress)
+
+
+def _element_residuals(sol):
+    """Largest |equations-of-motion residual| (N m or N) on the saved grid within each element."""
+    from .physics import residual
+
+    built = sol._built
+    traj = sol.trajectory()
+    forces = [f for _, contrib, _ in built.contributions.values() for f in contrib.forces]
+    res, _ = residual(built.ctx.model, traj, list(sol.actuated_names), forces)
+    worst = np.abs(res).max(axis=1)
+    t, k = np.asarray(traj["t"]), np.asarray(sol.knots)
+    elem = np.clip(np.searchsorted(k, t, side="right") - 1, 0, len(k) - 2)
+    out = np.zeros(len(k) - 1)
+    np.maximum.at(out, elem, worst)
+    return out
+
+
+def _refine_mesh(problem, sol, progress):
+    """Mesh refinement on the equations of motion (``[solver] residual_tol``, N m): while the
+    residual between collocation points exceeds the tolerance in some elements, halve those
+    elements and solve again from the previous solution (at most ``mesh_rounds``, default 4).
+    Needs a parameterization with a ``mesh`` option (collocation)."""
+    tol = problem.solver.get("residual_tol")
+    if tol is None:
+        return sol
+    where = f"{problem.path.name}: [solver] residual_tol"
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
+        raise OcframeError(f"{where}: expected a positive residual in N m, given {tol!r}")
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    if "mesh" not in getattr(plugin, "options", {}):
+        raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
+                           "use plugin = \"collocation\" or remove residual_tol")
+    rounds = int(problem.solver.get("mesh_rounds", 4))
+    history = []
+    for k in range(rounds + 1):
+        worst = _element_residuals(sol)
+        bad = np.nonzero(worst > tol)[0]
+        history.append({"round": k, "elements": len(worst), "max_residual": float(worst.max()),
+                        "split": len(bad), "status": sol.status_msg})
+        if not len(bad) or sol.status not in (0, 1) or k == rounds:
+            break
+        frac = np.asarray(sol.knots, float) / sol.duration
+        mids = (frac[bad] + frac[bad + 1]) / 2
+        frac = np.sort(np.concatenate([frac, mids]))
+        frac[0], frac[-1] = 0.0, 1.0
+        if problem.duration_bounds is not None:
+            problem.duration = sol.duration
+        problem.parameterization.options["mesh"] = frac.tolist()
+        problem.parameterization.options["N"] = len(frac) - 1
+        built = build(problem, guess=sol)
+        new = _refine(problem, built, solve_built(built, progress=progress), progress)
+        _count_earlier(new, sol)
+        sol = new
+    sol.extra["mesh_refinement"] = history
     return sol
 
 
@@ -274,7 +330,7 @@ def solve_built(built: Built, progress=None) -> "Solution":
 
     solver = dict(built.problem.solver)
     hessian = solver.pop("hessian", "exact")
-    for key in ("refine", "refine_tol", "dense_start"):
+    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "mesh_rounds"):
         solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{built.problem.path.name}: [solver] hessian: expected \"exact\" or "
@@ -285,7 +341,8 @@ def solve_built(built: Built, progress=None) -> "Solution":
     ipopt_opts.update(solver.pop("ipopt", {}))
     if solver:
         raise OcframeError(f"{built.problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
-                           "the keys are hessian, ipopt, refine, refine_tol and dense_start")
+                           "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol "
+                           "and mesh_rounds")
     nlp = OcframeNLP(built.transcription.model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []

@@ -111,3 +111,31 @@ def test_dense_mode_holds_between_points_with_no_other_setting(scheme):
     assert v["relative"] <= 1e-6
     assert sol.extra["refinement"] and sol.extra["refinement"][0]["added_points"] > 0
     assert sol.objective == pytest.approx(4.0, rel=2e-2)  # Bryson-Denham, J = 4
+
+
+def test_mesh_refinement_drives_the_dynamics_residual_below_its_tolerance():
+    """The passive double pendulum on 4 elements leaves 1.9e-2 N m between its collocation points;
+    residual_tol = 1e-3 halves the elements where it is larger until it is not (measured: 4 -> 8 ->
+    13 elements, 1.9e-2 -> 2.5e-3 -> 8.1e-4 N m); the free swing stays the optimum."""
+    from ocframe._problem import load_problem
+
+    p = load_problem(DATA / "passive_swing.toml", {"N": 4})
+    p.solver["residual_tol"] = 1e-3
+    sol = solve(p)
+    assert sol.success
+    rounds = sol.extra["mesh_refinement"]
+    assert rounds[0]["max_residual"] > 1e-3 and rounds[0]["elements"] == 4
+    assert rounds[-1]["max_residual"] <= 1e-3 and rounds[-1]["elements"] > 4
+    assert sol.extra["physics"]["eom_residual"]["max"] <= 1e-3  # the report of the final solution
+    assert len(sol.knots) == rounds[-1]["elements"] + 1
+    assert sol.objective < 1e-12
+
+
+def test_mesh_refinement_needs_a_mesh(tmp_path):
+    from ocframe._problem import load_problem
+
+    p = load_problem(DATA / "double_integrator.toml")
+    p.solver["residual_tol"] = 1e-3
+    with pytest.raises(OcframeError, match=r"double_integrator\.toml: \[solver\] residual_tol: spline-c3 has no "
+                                           r"mesh to refine; use plugin = \"collocation\""):
+        solve(p)

@@ -42,6 +42,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
+from ._errors import OcframeError  # noqa: E402
 from ._solve import Solution  # noqa: E402
 
 __all__ = ["plot_solution", "plot_comparison", "stick_segments"]
@@ -66,6 +67,7 @@ class _Loaded:
         self.torque_limits = torque_limits if torque_limits is not None else (raw.get("torque_limits") or {})
         self.model = model if model is not None else _load_model(raw.get("model_path"))
         self.parameters = self.sol.parameters or {}
+        self.held = _held_points(self.sol, self.model, self.traj)
 
     @property
     def alpha(self):
@@ -160,7 +162,10 @@ def _draw_pose(ax, segs, k, root, s=1.0, lw=2.0, zorder=3, joints=True):
             ax.plot(p[k, 0], p[k, 1], "o", ms=lw * 1.1, color=color, zorder=zorder + 1)
 
 
-def _extent(segs, pad=0.08):
+PAD = 0.08  # m of margin around the drawing
+
+
+def _extent(segs, pad=PAD):
     """(lo, hi) of the drawing; the floor y = 0 is in view unless the body goes below it."""
     pts = np.concatenate([np.concatenate([p, d]) for p, d in segs.values()])
     lo, hi = pts.min(0), pts.max(0)
@@ -172,7 +177,7 @@ def _extent(segs, pad=0.08):
 def _floor(lo, hi):
     """(bottom of the axes, depth of the floor hatching or None when there is no floor in view)."""
     depth = 0.05 * (hi[1] - lo[1])
-    if lo[1] < -0.08 - 1e-3:  # the body goes below y = 0: no floor
+    if lo[1] < -PAD - 1e-3:  # the body goes below y = 0 (_extent did not clip it): no floor
         return lo[1], None
     return -depth, depth
 
@@ -184,20 +189,20 @@ def _ground(ax, lo, hi):
     return bottom
 
 
-def _held_points(L):
-    """Positions at t = 0 of the points a contact holds fixed (drawn as the bar or the pivot)."""
-    out = []
-    for f in L.sol.extra.get("contact_forces", []) or []:
-        if f.get("columns", [None])[0] is not None and L.model is not None:
-            try:
-                out.append(np.asarray(L.model.point(f["point"], np.asarray(L.traj["q"])[:1]))[0])
-            except Exception:
-                pass
-    return out
+def _held_points(sol, model, traj):
+    """Positions at t = 0 of the points a contact holds in both directions (the bar, a pivot)."""
+    if model is None:
+        return []
+    q0 = np.asarray(traj["q"])[:1]
+    try:
+        return [np.asarray(model.point(f["point"], q0))[0]
+                for f in sol.extra.get("contact_forces", []) or [] if f.get("columns", [None])[0] is not None]
+    except OcframeError:  # a model file edited since the solve: no marks, the plots still come
+        return []
 
 
 def _draw_held(ax, L):
-    for p in _held_points(L):
+    for p in L.held:
         ax.plot(p[0], p[1], "o", ms=7, mfc="white", mec="#444444", mew=1.8, zorder=40)
 
 

@@ -23,8 +23,8 @@ from ._guess import guess_trajectory
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
-from .transcription import (Transcription, add_contribution, add_dynamics, drop_unused_jerk,
-                             set_objective, set_scaling)
+from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_unused_jerk,
+                            set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
@@ -104,6 +104,13 @@ def build(problem: Problem, guess=None) -> Built:
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
 
 
+def _time_scale(built):
+    """T / T_guess: a free duration's optimum rescales the times of the transcription, which is laid
+    out at the guessed duration (1 when the duration is fixed)."""
+    tr = built.transcription
+    return float(pyo.value(tr.duration_var)) / built.ctx.duration if tr.duration_var is not None else 1.0
+
+
 def _check_capabilities(problem, model, caps):
     """What a model or problem needs of its parameterization, refused with the fix before building."""
     name = problem.parameterization.plugin
@@ -125,19 +132,16 @@ def _start_forces(ctx, tr, contributions):
     import sympy as sp
 
     model, m = ctx.model, tr.model
-    unknowns, var_of = list(ctx.tau), {}
-    rhs = [sp.S.Zero] * len(ctx.q)
-    for a, j in enumerate(model.actuated_index):
-        rhs[j] = ctx.tau[a]
+    unknowns, var_of, forces = list(ctx.tau), {}, []
     for name, (spec, contrib, fams) in contributions.items():
         if contrib.generalized_force is None:
             continue
-        rhs = [r + sp.sympify(g) for r, g in zip(rhs, contrib.generalized_force)]
+        forces.append(contrib.generalized_force)
         block = m.component(name)
         for aux in contrib.auxiliaries:
             unknowns += list(aux.symbols)
             var_of.update({s: (block.component(f"aux_{aux.name}"), k) for k, s in enumerate(aux.symbols)})
-    A = sp.Matrix(rhs).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
+    A = sp.Matrix(applied_forces(ctx, forces)).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
     fA = sp.lambdify(ctx.q, A, "numpy")
     pts = np.asarray(tr.sets["dynamics"], int)
     q, qd, qdd = (np.array([[pyo.value(v[p, j]) for j in range(len(ctx.q))] for p in pts])
@@ -202,10 +206,8 @@ def _element_residuals(sol):
     """Largest |equations-of-motion residual| (N m or N) on the saved grid within each element."""
     from .physics import residual
 
-    built = sol._built
     traj = sol.trajectory()
-    forces = [f for _, contrib, _ in built.contributions.values() for f in contrib.forces]
-    res, _ = residual(built.ctx.model, traj, list(sol.actuated_names), forces)
+    res, _ = residual(sol._built.ctx.model, traj, list(sol.actuated_names), sol.extra.get("contact_forces", []))
     worst = np.abs(res).max(axis=1)
     t, k = np.asarray(traj["t"]), np.asarray(sol.knots)
     elem = np.clip(np.searchsorted(k, t, side="right") - 1, 0, len(k) - 2)
@@ -383,9 +385,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
     success = status == 0
     mult = np.asarray(info["mult_g"], float)
-    # A free duration's optimum rescales the times of the transcription (laid out at the guess).
-    duration = float(pyo.value(tr.duration_var)) if tr.duration_var is not None else ctx.duration
-    scale = duration / ctx.duration
+    scale = _time_scale(built)
+    duration = ctx.duration * scale
     multipliers = {}
     for fd, idx, row0 in nlp._families:
         P, m = len(fd.inputs), fd.family.n_out
@@ -492,8 +493,7 @@ def path_violations(built, traj):
     z = np.concatenate(cols, axis=1)
     known = set(syms) | {ctx.t}
     tr = built.transcription
-    scale = (float(pyo.value(tr.duration_var)) / ctx.duration) if tr.duration_var is not None else 1.0
-    path_times = np.asarray(tr.times)[np.asarray(tr.sets["path"], int)] * scale
+    path_times = np.asarray(tr.times)[np.asarray(tr.sets["path"], int)] * _time_scale(built)
     out, worst_at = {}, []
     for name, (spec, contrib, fams) in built.contributions.items():
         for c in contrib.constraints:

@@ -456,7 +456,7 @@ class _Violation(dict):
 
 def _fmt(v, digits=4) -> str:
     if isinstance(v, _Violation):
-        return v.csv() if digits > 4 else v.md()
+        return v.md()
     if v is None or isinstance(v, str):
         return "" if v is None else v
     if isinstance(v, bool):
@@ -530,7 +530,8 @@ def write_table(out: Path, sweep: Sweep, states, report_keys=()):
         w = csv.writer(f)
         w.writerow(header)
         for r in rows:
-            w.writerow([_fmt(r[h], 8) if not isinstance(r[h], str) else r[h] for h in header])
+            w.writerow([r[h].csv() if isinstance(r[h], _Violation) else
+                        _fmt(r[h], 8) if not isinstance(r[h], str) else r[h] for h in header])
     os.replace(out / "table.csv.tmp", out / "table.csv")
     short = [h.replace("viol:", "viol ") for h in header]
     lines = [f"# {sweep.name}", "",

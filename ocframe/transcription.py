@@ -56,8 +56,8 @@ class Transcription:
     # Components that only define the jerk (``qddd`` and its linear equations), which ocframe
     # drops when no cost or constraint uses the jerk, so that the NLP does not carry them.
     jerk_components: tuple = ()
-    # interpolate(values (P, k) at every point, t) -> (len(t), k): the parameterization's own
-    # interpolant of pointwise values (collocation: the element's quadratic), used for
+    # interpolate(values (P, k) at the "dynamics" points, t) -> (len(t), k): the parameterization's
+    # own interpolant of pointwise values (collocation: the element's quadratic), used for
     # auxiliaries reported as trajectory columns (contact forces). None: not offered.
     interpolate: Callable | None = None
     # A free duration's Pyomo variable (None when the duration is fixed). ``times`` and ``weights``
@@ -204,6 +204,17 @@ def _check_symbols(exprs, symbols, tr, ctx, pts, who):
                                f"point t = {tr.times[p]:g}; declare them 'at' the same points")
 
 
+def applied_forces(ctx: Context, forces=()):
+    """The right-hand side of the equations of motion, one SymPy expression per coordinate of q:
+    S^T tau (the torques on the actuated coordinates) plus the plugins' generalized forces."""
+    rhs = [sp.S.Zero] * len(ctx.q)
+    for a, j in enumerate(ctx.model.actuated_index):
+        rhs[j] = ctx.tau[a]
+    for gf in forces:
+        rhs = [r + sp.sympify(g) for r, g in zip(rhs, gf)]
+    return rhs
+
+
 def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=()):
     """The equations of motion at the "dynamics" points; ``forces``: the plugins' generalized
     forces (lists of n expressions). A fully actuated model without forces keeps the residual
@@ -212,12 +223,7 @@ def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=()):
     if not model.underactuated and not forces:
         residual = model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
     else:
-        rhs = [sp.S.Zero] * len(ctx.q)
-        for a, j in enumerate(model.actuated_index):
-            rhs[j] = ctx.tau[a]
-        for gf in forces:
-            rhs = [r + sp.sympify(g) for r, g in zip(rhs, gf)]
-        residual = model.sym_inverse_dynamics() - sp.Matrix(rhs)
+        residual = model.sym_inverse_dynamics() - sp.Matrix(applied_forces(ctx, forces))
     pts = np.asarray(tr.sets["dynamics"], int)
     return add_constraint_family(
         tr.model, "dynamics", residual if tr.duration_var is None else _free_time(ctx, tr, residual),

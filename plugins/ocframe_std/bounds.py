@@ -15,15 +15,16 @@ def _per_joint(ctx, opts, key, default):
     passive = (f"; {', '.join(ctx.model.passive_names)} "
                f"{'is' if len(ctx.model.passive_names) == 1 else 'are'} passive (no torque)"
                if ctx.model.passive_names else "")
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v):
         return [float(v)] * n
     if isinstance(v, dict):
         out = [default] * n
         for name, x in v.items():
             out[ctx.actuated(name, key)] = x
         v = out
-    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        raise ctx.error(key, f"expected a number, a list or a table joint = number, given {v!r}")
+    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                          and not math.isnan(x) for x in v):
+        raise ctx.error(key, f"expected a number, a list or a table joint = number (not nan), given {v!r}")
     if len(v) != n:
         raise ctx.error(key, f"expected a number or {n} numbers, one per actuated joint "
                              f"({', '.join(names)}){passive}; given {len(v)} numbers")

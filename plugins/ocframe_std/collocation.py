@@ -194,15 +194,15 @@ def build(ctx, opts):
         m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
         if free:  # q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family
             m.q_i = pyo.Var(range(V), J, initialize=0.0)
-            qs = sp.symbols(f"qi q0 v0 vm v1")
+            qs = sp.symbols("qi q0 v0 vm v1")
             Tsym, fsym, c0, cm, c1 = ctx.duration_symbol, *sp.symbols("f_el c0 cm c1")
             row = qs[0] - qs[1] - Tsym * fsym * (c0 * qs[2] + cm * qs[3] + c1 * qs[4])
+            f_el = (frac[1:] - frac[:-1])[elem]
             for j in J:
                 def vars_at(v, j=j):
                     p0 = 2 * int(elem[v])
                     return {qs[0]: m.q_i[v, j], qs[1]: m.q[p0, j], qs[2]: m.qd[p0, j], qs[3]: m.qd[p0 + 1, j],
                             qs[4]: m.qd[p0 + 2, j], Tsym: m.T}
-                f_el = (frac[1:] - frac[:-1])[elem]
                 add_constraint_family(m, f"interpolated_q_{j}", [row], list(qs) + [Tsym], vars_at,
                                       (fsym, c0, cm, c1), np.column_stack([f_el, integ]), 0.0, 0.0,
                                       np.arange(V), labels=[ctx.joint_names[j]])
@@ -251,26 +251,24 @@ def build(ctx, opts):
         k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, N - 1)
         return k, (t - e[k]) / (h[k] * c), h[k] * c
 
+    def combine(basis, values, k):
+        """Per time, sum_i basis[:, i] * values at the i-th point (node, midpoint, node) of its element."""
+        return sum(basis[:, i:i + 1] * values[2 * k + i] for i in range(3))
+
     def interpolate(values, t):
         """Pointwise values at the collocation points (the "dynamics" set) along the element's
         quadratic through its node, midpoint and node values."""
-        values = np.asarray(values, float)
         k, s, _ = locate(t)
-        lg, _, _ = _basis(s)
-        return sum(lg[:, i:i + 1] * values[2 * k + i] for i in range(3))
+        return combine(_basis(s)[0], np.asarray(values, float), k)
 
     def sample(t):
         val = {key: np.array([[pyo.value(var[p, j]) for j in cols] for p in range(P)]).reshape(P, len(cols))
                for key, var, cols in (("q", m.q, J), ("qd", m.qd, J), ("qdd", m.qdd, J), ("tau", m.tau, range(na)))}
         k, s, hk = locate(t)
         lg, ig, sl = _basis(s)
-        pick = lambda key: [val[key][2 * k + i] for i in range(3)]  # noqa: E731
-        out = {key: sum(lg[:, i:i + 1] * y[i] for i in range(3)) for key, y in
-               (("qd", pick("qd")), ("qdd", pick("qdd")), ("tau", pick("tau")))}
-        qdv = pick("qd")
-        out["q"] = val["q"][2 * k] + hk[:, None] * sum(ig[:, i:i + 1] * qdv[i] for i in range(3))
-        qddv = pick("qdd")
-        out["qddd"] = sum(sl[:, i:i + 1] * qddv[i] for i in range(3)) / hk[:, None]
+        out = {key: combine(lg, val[key], k) for key in ("qd", "qdd", "tau")}
+        out["q"] = val["q"][2 * k] + hk[:, None] * combine(ig, val["qd"], k)
+        out["qddd"] = combine(sl, val["qdd"], k) / hk[:, None]
         return out
 
     info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],

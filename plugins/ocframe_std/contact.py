@@ -54,7 +54,7 @@ def build_contact(ctx, opts):
     spec = opts["points"]
     if not spec:
         raise ctx.error("points", 'expected at least one point, e.g. points = { O1 = { hold = "fixed" } }')
-    held, exprs_pos, exprs_vel, exprs_acc = [], [], [], []
+    held = []  # (position, velocity, acceleration) of one held component, its target or None, its label
     syms, labels, normals, tangentials = [], [], [], []
     gen = [0] * len(ctx.q)
     forces = []
@@ -93,28 +93,27 @@ def build_contact(ctx, opts):
         for a, s in zip(axes, f):
             F[a] = s
             labels.append(f"F_{'xy'[a]}_{name}")
-            held.append((a, target[a], pos, vel, acc, f"{name}.{'xy'[a]}"))
+            held.append(((pos[a], vel[a], acc[a]), target[a], f"{name}.{'xy'[a]}"))
         syms += list(f)
         normals.append(F[1])
         if 0 in axes:
             tangentials.append(F[0])
         gen = [g + e for g, e in zip(gen, ctx.generalized_force(name, F, "points"))]
         forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"]})
+    given = [h for h in held if h[1] is not None]  # held at a value: its position
+    free = [h for h in held if h[1] is None]  # held where it starts: its velocity
     cons = []
-    at_value = [(pos[a], t) for a, t, pos, vel, acc, lab in held if t is not None]
-    rest = [(vel[a], lab) for a, t, pos, vel, acc, lab in held if t is None]
-    if at_value:
-        cons.append(PointwiseConstraint("position", [e for e, _ in at_value], [t for _, t in at_value],
-                                        [t for _, t in at_value], at="dynamics",
-                                        labels=[lab for a, t, p, v, c, lab in held if t is not None]))
-    if rest:
-        cons.append(PointwiseConstraint("rest", [e for e, _ in rest], 0.0, 0.0, at="dynamics",
-                                        labels=[lab for _, lab in rest]))
-    init_v = [vel[a] for a, t, pos, vel, acc, lab in held if t is not None]
-    if init_v:
-        cons.append(PointwiseConstraint("velocity0", init_v, 0.0, 0.0, at="initial",
-                                        labels=[lab for a, t, p, v, c, lab in held if t is not None]))
-    cons.append(PointwiseConstraint("acceleration0", [acc[a] for a, t, pos, vel, acc, lab in held], 0.0, 0.0,
+    if given:
+        targets = [t for _, t, _ in given]
+        cons.append(PointwiseConstraint("position", [k[0] for k, _, _ in given], targets, targets, at="dynamics",
+                                        labels=[lab for *_, lab in given]))
+    if free:
+        cons.append(PointwiseConstraint("rest", [k[1] for k, _, _ in free], 0.0, 0.0, at="dynamics",
+                                        labels=[lab for *_, lab in free]))
+    if given:
+        cons.append(PointwiseConstraint("velocity0", [k[1] for k, _, _ in given], 0.0, 0.0, at="initial",
+                                        labels=[lab for *_, lab in given]))
+    cons.append(PointwiseConstraint("acceleration0", [k[2] for k, _, _ in held], 0.0, 0.0,
                                     at="initial", labels=[lab for *_, lab in held]))
     if opts["unilateral"]:
         cons.append(PointwiseConstraint("normal", normals, 0.0, None, at=opts["at"],

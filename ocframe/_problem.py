@@ -42,7 +42,7 @@ from pathlib import Path
 from ._errors import OcframeError
 
 _TOP = {"model", "duration", "parameters", "parameterization", "cost", "constraints", "guess",
-        "solver", "name", "description", "extends", "report"}
+        "solver", "name", "description", "extends", "report", "phases"}
 
 
 @dataclass
@@ -173,7 +173,9 @@ def _read(path: Path, chain=()) -> dict:
     return merged
 
 
-def load_problem(path, overrides: dict | None = None) -> Problem:
+def load_problem(path, overrides: dict | None = None):
+    """A problem file as a :class:`Problem`, or as a :class:`PhasedProblem` when it lists
+    ``[[phases]]``; ``overrides`` replace [parameters] (``--set``)."""
     path = Path(path)
     data = _read(path.resolve(), (path.resolve(),))
     name = path.name
@@ -191,32 +193,42 @@ def load_problem(path, overrides: dict | None = None) -> Problem:
             raise OcframeError(f"{name}: --set {key}={value!r}: expected a {type(params[key]).__name__} "
                                f"like the default {params[key]!r}")
         params[key] = value
+    if "phases" in data:
+        from .phases import load_phases
+
+        return load_phases(path, data, params)
+    return problem_from(path, data, params, name)
+
+
+def problem_from(path: Path, data: dict, params: dict, where: str, problem_name=None) -> Problem:
+    """One Problem from a file's merged tables; ``where`` prefixes every error (the file, and for a
+    phase the phase)."""
     for key in ("model", "parameterization", "cost"):
         if key not in data:
-            raise OcframeError(f"{name}: missing key {key!r}")
-    model_path = (path.parent / _resolve(data["model"], params, f"{name}: model")).resolve()
+            raise OcframeError(f"{where}: missing key {key!r}")
+    model_path = (path.parent / _resolve(data["model"], params, f"{where}: model")).resolve()
     if not model_path.exists():
-        raise OcframeError(f"{name}: model: file {model_path} does not exist")
-    duration, duration_bounds = _duration(_resolve(data.get("duration", None), params, f"{name}: duration"), name)
+        raise OcframeError(f"{where}: model: file {model_path} does not exist")
+    duration, duration_bounds = _duration(_resolve(data.get("duration", None), params, f"{where}: duration"), where)
     constraints = []
     for k, table in enumerate(data.get("constraints", []), start=1):
-        where = f"{name}: [[constraints]] #{k}"
-        enabled = _resolve(table.get("enabled", True), params, f"{where}.enabled")
+        cwhere = f"{where}: [[constraints]] #{k}"
+        enabled = _resolve(table.get("enabled", True), params, f"{cwhere}.enabled")
         if not isinstance(enabled, bool):
-            raise OcframeError(f"{where}.enabled: expected true or false, given {enabled!r}")
+            raise OcframeError(f"{cwhere}.enabled: expected true or false, given {enabled!r}")
         if enabled:
-            constraints.append(_spec(table, where, params))
+            constraints.append(_spec(table, cwhere, params))
     return Problem(
         path=path,
-        name=data.get("name", path.stem),
+        name=problem_name or data.get("name", path.stem),
         model_path=model_path,
         duration=duration,
         duration_bounds=duration_bounds,
         parameters=params,
-        parameterization=_spec(data["parameterization"], f"{name}: [parameterization]", params),
-        cost=_spec(data["cost"], f"{name}: [cost]", params),
+        parameterization=_spec(data["parameterization"], f"{where}: [parameterization]", params),
+        cost=_spec(data["cost"], f"{where}: [cost]", params),
         constraints=constraints,
-        guess=_resolve(data.get("guess", {}), params, f"{name}: [guess]"),
-        solver=_resolve(data.get("solver", {}), params, f"{name}: [solver]"),
-        report=_resolve(data.get("report", {}), params, f"{name}: [report]"),
+        guess=_resolve(data.get("guess", {}), params, f"{where}: [guess]"),
+        solver=_resolve(data.get("solver", {}), params, f"{where}: [solver]"),
+        report=_resolve(data.get("report", {}), params, f"{where}: [report]"),
     )

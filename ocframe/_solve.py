@@ -184,9 +184,14 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     """Solve a problem (a Problem or the path of a problem file). ``progress(it, obj, inf_pr,
     inf_du)`` is called at each Ipopt iteration; ``guess`` may be a Solution to start from.
     In dense mode the same problem is solved first in knots mode and the dense solve starts from
-    that optimum (see _knots_start), then refines (_refine); iterations and wall time add up."""
-    if not isinstance(problem, Problem):
+    that optimum (see _knots_start), then refines (_refine); iterations and wall time add up.
+    A multi-phase problem (ocframe.phases) is solved as one NLP over all its phases."""
+    from .phases import PhasedProblem, solve_phases
+
+    if not isinstance(problem, (Problem, PhasedProblem)):
         problem = load_problem(problem, overrides)
+    if isinstance(problem, PhasedProblem):
+        return solve_phases(problem, guess=guess, progress=progress)
     guess, start = _knots_start(problem, guess, progress)
     if start is not None and start.message == "interrupted by the user":
         return start
@@ -328,24 +333,31 @@ def _refine(problem, built, sol, progress, base_iterations=0):
 
 
 def solve_built(built: Built, progress=None) -> "Solution":
+    nlp, info, wall, history, hessian, interrupted = run_ipopt(built.transcription.model, built.problem, progress)
+    return _solution(built, nlp, info, wall, history, hessian, interrupted=interrupted)
+
+
+def run_ipopt(model, problem, progress=None):
+    """Ipopt on a Pyomo model with ocframe's options and the problem's [solver]; the solution is
+    loaded into the model. Returns (nlp, info, wall time, history, hessian, interrupted)."""
     from pyomo.contrib.pynumero.interfaces.cyipopt_interface import CyIpoptNLP
 
-    solver = dict(built.problem.solver)
+    solver = dict(problem.solver)
     hessian = solver.pop("hessian", "exact")
     for key in ("refine", "refine_tol", "dense_start", "residual_tol", "mesh_rounds"):
         solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
-        raise OcframeError(f"{built.problem.path.name}: [solver] hessian: expected \"exact\" or "
+        raise OcframeError(f"{problem.path.name}: [solver] hessian: expected \"exact\" or "
                            f"\"limited-memory\", given {hessian!r}")
     ipopt_opts = dict(DEFAULT_IPOPT)
     if hessian == "limited-memory":
         ipopt_opts.update(DEFAULT_LIMITED_MEMORY)
     ipopt_opts.update(solver.pop("ipopt", {}))
     if solver:
-        raise OcframeError(f"{built.problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
+        raise OcframeError(f"{problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
                            "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol "
                            "and mesh_rounds")
-    nlp = OcframeNLP(built.transcription.model, hessian=(hessian == "exact"))
+    nlp = OcframeNLP(model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []
 
@@ -363,7 +375,7 @@ def solve_built(built: Built, progress=None) -> "Solution":
         try:
             cy.add_option(key, value)
         except (TypeError, ValueError) as exc:
-            raise OcframeError(f"{built.problem.path.name}: [solver.ipopt] {key} = {value!r}: "
+            raise OcframeError(f"{problem.path.name}: [solver.ipopt] {key} = {value!r}: "
                                f"Ipopt rejects it ({exc})") from None
     t0 = time.perf_counter()
     nlp.eval_time = 0.0
@@ -371,7 +383,7 @@ def solve_built(built: Built, progress=None) -> "Solution":
         x, info = cy.solve(nlp.init_primals())
     wall = time.perf_counter() - t0
     nlp.load_into_model(x)
-    return _solution(built, nlp, info, wall, history, hessian, interrupted=stop.hit)
+    return nlp, info, wall, history, hessian, stop.hit
 
 
 def _status_msg(info):
@@ -379,7 +391,9 @@ def _status_msg(info):
     return msg.decode() if isinstance(msg, bytes) else str(msg)
 
 
-def _solution(built, nlp, info, wall, history, hessian, interrupted):
+def _solution(built, nlp, info, wall, history, hessian, interrupted, families=None):
+    """The Solution of one built problem after Ipopt; ``families``: ids of the FamilyData that
+    belong to it when the NLP holds more (the other phases of a multi-phase problem)."""
     tr, ctx, model = built.transcription, built.ctx, built.ctx.model
     status = int(info["status"])
     # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
@@ -389,6 +403,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted):
     duration = ctx.duration * scale
     multipliers = {}
     for fd, idx, row0 in nlp._families:
+        if families is not None and id(fd) not in families:
+            continue
         P, m = len(fd.inputs), fd.family.n_out
         multipliers[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
                                                      "labels": list(fd.labels),
@@ -593,6 +609,9 @@ class Solution:
     violations: dict = field(default_factory=dict)
     initial_kinetic_energy: float = math.nan
     extra: dict = field(default_factory=dict)
+    # A multi-phase problem's solution holds one Solution per phase (each in its own time, from 0;
+    # ``extra["phase"]`` says its name, start and transition); this one is the whole movement.
+    phases: list = field(default_factory=list)
 
     def __repr__(self):
         return (f"Solution(success={self.success}, status={self.status} {self.status_msg!r}, "
@@ -607,12 +626,17 @@ class Solution:
         return t[rel > tol].tolist()
 
     def grid(self, per_interval=SAMPLES_PER_INTERVAL):
-        """Time grid with ``per_interval`` samples per subinterval between knots (knots included)."""
+        """Time grid with ``per_interval`` samples per subinterval between knots (knots included);
+        over several phases, each phase's grid in turn (a phase boundary appears twice, once per phase)."""
+        if self.phases:
+            return np.concatenate([p.grid(per_interval) + p.extra["phase"]["start"] for p in self.phases])
         k = np.asarray(self.knots, float)
         pieces = [np.linspace(a, b, per_interval, endpoint=False) for a, b in zip(k[:-1], k[1:])]
         return np.concatenate(pieces + [k[-1:]])
 
     def trajectory(self, t=None) -> dict:
+        if self.phases:
+            return self._phase_trajectory(t)
         if t is None:
             t = self.grid()
         sample = getattr(self, "_sample", None)
@@ -625,6 +649,31 @@ class Solution:
                     out.update(cols(out))
             return out
         return self._interpolate(np.asarray(t, float))
+
+    def _phase_trajectory(self, t):
+        """The phases' trajectories end to end, with a ``phase`` column (the phase's index); a column
+        that some phase lacks (a contact force where the contact is not held) is zero there. At a
+        time given on a boundary the later phase is used."""
+        starts = np.asarray([p.extra["phase"]["start"] for p in self.phases])
+        if t is None:
+            pieces = [(k, p.grid()) for k, p in enumerate(self.phases)]
+        else:
+            t = np.asarray(t, float)
+            which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
+            order = np.argsort(which, kind="stable")
+            if np.any(np.diff(t[order]) < 0):
+                raise ValueError("Solution.trajectory: the times of a multi-phase solution must be increasing")
+            pieces = [(k, t[which == k] - starts[k]) for k in range(len(self.phases))]
+        parts = [(k, self.phases[k].trajectory(local)) for k, local in pieces if len(local)]
+        keys = list(dict.fromkeys(key for _, tr in parts for key in tr))
+        out = {}
+        for key in keys:
+            shape = next(np.shape(tr[key])[1:] for _, tr in parts if key in tr)
+            out[key] = np.concatenate([np.asarray(tr[key], float) if key in tr else np.zeros((len(tr["t"]),) + shape)
+                                       for _, tr in parts])
+        out["t"] = np.concatenate([np.asarray(tr["t"], float) + starts[k] for k, tr in parts])
+        out["phase"] = np.concatenate([np.full(len(tr["t"]), float(k)) for k, tr in parts])
+        return out
 
     def _interpolate(self, t):
         saved = self._saved
@@ -666,6 +715,8 @@ class Solution:
             "history": self.history,
             **self.extra,
         }
+        if self.phases:
+            d["phases"] = [{k: v for k, v in p.to_dict().items() if k != "history"} for p in self.phases]
         return d
 
     def save(self, directory) -> Path:
@@ -701,10 +752,26 @@ class Solution:
             raw = np.genfromtxt(directory / "trajectory.csv", delimiter=",", names=True)
         except FileNotFoundError as exc:
             raise OcframeError(f"{directory}: not a saved solution ({exc.filename} missing)") from None
+        rows = {n: np.atleast_1d(raw[n]) for n in raw.dtype.names}
+        sol = cls._from_saved(d, rows)
+        if d.get("phases"):
+            which = np.rint(rows["phase"]).astype(int)
+            sol.phases = []
+            for k, pd in enumerate(d["phases"]):
+                start = pd["phase"]["start"]
+                own = {n: v[which == k] for n, v in rows.items()}
+                own["t"] = own["t"] - start
+                sol.phases.append(cls._from_saved({**pd, "history": []}, own))
+        sol.directory = directory
+        return sol
+
+    @classmethod
+    def _from_saved(cls, d, rows) -> "Solution":
+        """A Solution from solution.json's dict and trajectory.csv's columns (name -> array)."""
         known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "eval_time_s",
                  "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
                  "initial_kinetic_energy", "violations", "joint_names", "actuated_names", "duration", "knots",
-                 "multipliers", "history"}
+                 "multipliers", "history", "phases"}
         sol = cls(problem=d["problem"], success=d["success"], status=d["status_code"],
                   status_msg=d["status"], message=d["message"], iterations=d["iterations"],
                   wall_time_s=d["wall_time_s"], eval_time_s=d["eval_time_s"],
@@ -718,19 +785,17 @@ class Solution:
         cost_keys = [k for k in d if k not in known and (k == "J" or k.startswith("J_"))]
         sol.costs = {k: d[k] for k in cost_keys}
         sol.extra = {k: d[k] for k in d if k not in known and k not in cost_keys}
-        names = raw.dtype.names
-        saved = {"t": raw["t"]}
+        saved = {"t": rows["t"]}
         for key in ("q", "qd", "qdd", "tau"):
             names_of = sol.actuated_names if key == "tau" else sol.joint_names
-            saved[key] = (np.column_stack([raw[f"{key}_{j}"] for j in names_of]) if names_of
-                          else np.zeros((len(raw["t"]), 0)))
-        saved["wrench"] = np.column_stack([raw[f"root_{k}"] for k in ("F_x", "F_y", "M_z")])
-        for n in names:
+            saved[key] = (np.column_stack([rows[f"{key}_{j}"] for j in names_of]) if names_of
+                          else np.zeros((len(rows["t"]), 0)))
+        saved["wrench"] = np.column_stack([rows[f"root_{k}"] for k in ("F_x", "F_y", "M_z")])
+        for n in rows:
             if n == "t" or n.split("_", 1)[0] in ("q", "qd", "qdd", "tau", "root"):
                 continue
-            saved[n] = raw[n]
+            saved[n] = rows[n]
         sol._saved = saved
-        sol.directory = directory
         return sol
 
 

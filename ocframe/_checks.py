@@ -22,6 +22,11 @@ def _pct(x):
 
 
 def _table(name, result, out):
+    if isinstance(result, dict) and set(result) == {"phases"} and isinstance(result["phases"], dict):
+        for phase, part in result["phases"].items():  # a multi-phase solution, checked per phase
+            print(f" phase {phase}:", file=out)
+            _table(name, part, out)
+        return
     if isinstance(result, dict) and "eom_residual" in result:
         from .physics import summary_lines
 
@@ -59,7 +64,9 @@ def run_checks(directory, out=None) -> int:
     directory = Path(directory)
     sol = Solution.load(directory)
     results = {}
-    print(f"checks of {directory}/ ({sol.problem}, {sol.parameterization.get('plugin', '?')}, "
+    plugin = sol.parameterization.get("plugin") or ", ".join(
+        dict.fromkeys(p.parameterization.get("plugin", "?") for p in sol.phases)) or "?"
+    print(f"checks of {directory}/ ({sol.problem}, {plugin}{f', {len(sol.phases)} phases' if sol.phases else ''}, "
           f"success {sol.success})", file=out)
     for name in _registry.available("checkers"):
         print(f"\n{name}:", file=out)

@@ -62,36 +62,53 @@ def _print_solution(sol, out):
         print("  NOT AN OPTIMUM: the numbers below are those of Ipopt's last iterate")
     print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
           f"build {sol.build_time_s:.2f} s)")
-    if sol.extra.get("duration_bounds"):
-        lo, hi = sol.extra["duration_bounds"]
-        print(f"  {'duration':<16} {sol.duration:.6g} s (free in [{lo:g}, {hi:g}])")
-    for k, v in sol.costs.items():
-        print(f"  {k:<16} {v:.6g}")
-    print(f"  {'initial KE':<16} {sol.initial_kinetic_energy:.6g} J")
-    for k, v in sol.extra.items():
-        if isinstance(v, (int, float)):
-            print(f"  {k:<16} {v:.6g}")
-    if sol.violations:
-        from ._solve import describe_violation
-
-        print("  largest violation of each path constraint on the saved grid (50 points per subinterval):")
-        for name, v in sol.violations.items():
-            if "value" in v:
-                print(f"    {describe_violation(name, v)}")
-            else:
-                print(f"    {name}: {v.get('relative', 0):.2e} relative")
+    if sol.phases:
+        print(f"  {'duration':<16} {sol.duration:.6g} s in {len(sol.phases)} phases")
+        for k, v in sol.costs.items():
+            print(f"  {k:<16} {v:.6g}  (all phases)")
+        for ph in sol.phases:
+            info = ph.extra["phase"]
+            start = "start" if info["transition"] == "start" else f"{info['transition']} transition"
+            print(f"phase {info['name']}: {info['start']:.4g} -> {info['start'] + ph.duration:.4g} s ({start})")
+            if info.get("impulse"):
+                print("  impulse " + ", ".join(f"{k} {v:.4g} N s" for k, v in info["impulse"].items()))
+            _print_body(ph, "  ")
+    else:
+        _print_body(sol, "")
     mesh = sol.extra.get("mesh_refinement")
     if mesh:
         print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
               f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}")
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
+    print(f"written to {out}/")
+
+
+def _print_body(sol, pre):
+    """Duration, costs, violations and physics of one solution (or one phase of it)."""
+    if sol.extra.get("duration_bounds"):
+        lo, hi = sol.extra["duration_bounds"]
+        print(f"{pre}  {'duration':<16} {sol.duration:.6g} s (free in [{lo:g}, {hi:g}])")
+    for k, v in sol.costs.items():
+        print(f"{pre}  {k:<16} {v:.6g}")
+    print(f"{pre}  {'initial KE':<16} {sol.initial_kinetic_energy:.6g} J")
+    for k, v in sol.extra.items():
+        if isinstance(v, (int, float)):
+            print(f"{pre}  {k:<16} {v:.6g}")
+    if sol.violations:
+        from ._solve import describe_violation
+
+        print(f"{pre}  largest violation of each path constraint on the saved grid (50 points per subinterval):")
+        for name, v in sol.violations.items():
+            if "value" in v:
+                print(f"{pre}    {describe_violation(name, v)}")
+            else:
+                print(f"{pre}    {name}: {v.get('relative', 0):.2e} relative")
     if isinstance(sol.extra.get("physics"), dict):
         from .physics import summary_lines
 
         for line in summary_lines(sol.extra["physics"]):
-            print(f"  {line}")
-    print(f"written to {out}/")
+            print(f"{pre}  {line}")
 
 
 def cmd_solve(args):

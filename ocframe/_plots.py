@@ -333,9 +333,16 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
 
 
 # ----------------------------------------------------------------------------------- torques
-def _knot_lines(ax, knots):
+def _knot_lines(ax, knots, sol=None):
+    """The knots (dotted) and, for a multi-phase solution, each phase's start (dash-dot, named)."""
     for x in knots:
         ax.axvline(x, color="#999999", ls=":", lw=0.8, zorder=0)
+    for k, ph in enumerate(getattr(sol, "phases", None) or []):
+        info = ph.extra["phase"]
+        if k:
+            ax.axvline(info["start"], color="#555555", ls="-.", lw=1.1, zorder=1)
+        ax.text(info["start"] + 0.01 * (sol.duration or 1.0), 0.98, info["name"], transform=ax.get_xaxis_transform(),
+                fontsize=7, color="#555555", va="top")
 
 
 def _grid_shape(n):
@@ -351,7 +358,7 @@ def plot_torques(L: _Loaded, path):
     axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
     for j, name in enumerate(names):
         ax = axes.flat[j]
-        _knot_lines(ax, L.sol.knots)
+        _knot_lines(ax, L.sol.knots, L.sol)
         ax.axhline(0, color="#bbbbbb", lw=0.6, zorder=0)
         ax.plot(L.t, tau[:, j], color="#1f5fa8", lw=1.6)
         lim = L.torque_limits.get(name)
@@ -404,7 +411,7 @@ def plot_contact(L: _Loaded, path):
     cone = f * (n1 + n0)
     fig = _new_figure(10.0, 4.8)
     ax = fig.add_subplot(1, 1, 1)
-    _knot_lines(ax, L.sol.knots)
+    _knot_lines(ax, L.sol.knots, L.sol)
     ax.axhline(0, color="#444444", lw=0.9)
     ax.fill_between(t, -cone, cone, color="#999999", alpha=0.15, lw=0, label=f"friction cone, f = {_g(f)}")
     ax.plot(t, cone, color="#777777", ls="--", lw=1.0, label=r"$\pm f\,(N_{O1}+N_{A0})$")
@@ -428,7 +435,7 @@ def plot_forces(L: _Loaded, path):
     forces = L.sol.extra.get("contact_forces", []) or []
     fig = _new_figure(10.0, 4.8)
     ax = fig.add_subplot(1, 1, 1)
-    _knot_lines(ax, L.sol.knots)
+    _knot_lines(ax, L.sol.knots, L.sol)
     ax.axhline(0, color="#444444", lw=0.9)
     k = 0
     for f in forces:

@@ -104,6 +104,6 @@ def summary_lines(report) -> list[str]:
     for f in report.get("flight", []):
         h, c = f["angular_momentum"], f["com"]
         lines.append(f"flight {f['t0']:.4g}-{f['t1']:.4g} s: angular momentum {h['mean']:.4g} {h['unit']}, "
-                     f"drift {h['relative_drift']:.2e} relative; centre of mass off the ballistic path by "
+                     f"drift {h['drift']:.2e} {h['unit']} ({h['relative_drift']:.2e} relative); centre of mass off the ballistic path by "
                      f"{c['max_deviation']:.3g} m ({c['relative_deviation']:.2e} relative)")
     return lines

@@ -29,12 +29,14 @@ of every phase, which may override it::
 Time inside a phase starts at 0: constraints ``at = "initial"``/``"final"`` hold at the phase's
 start and end (a release, a take-off). Transitions:
 
-* ``"continuous"``: q and q' equal on both sides;
+* ``"continuous"``: q, q' and the torques equal on both sides (what a contact that ends, a
+  take-off or a release, leaves continuous; the contact forces and q'' may jump);
 * ``"impact"``: q continuous; q' jumps by the impulse Lambda of the contacts that start with the
   phase, M(q) (q'+ - q'-) = J_c(q)^T Lambda, plastic: the phase's contact plugin holds the contact
   points at rest from its first point on, so they are at rest just after. Lambda has the components
   the contact holds (both for ``fixed``/``ground``, the normal for ``normal``); its normal component
   is >= 0 when the contact is ``unilateral`` and within the friction cone when it has ``friction``.
+  The torques may jump with the impact.
 
 The phases are solved together, as one NLP (one Ipopt run): each phase is built as a single-phase
 problem would be (its own Pyomo block ``phase_<k>``), then the transitions and the objective, the
@@ -79,6 +81,10 @@ class PhasedProblem:
     @property
     def duration(self):
         return sum(ph.problem.duration for ph in self.phases)
+
+    @property
+    def report(self):  # [report] entries are single-phase; a sweep asks every problem for them
+        return {}
 
 
 def load_phases(path: Path, data: dict, params: dict) -> PhasedProblem:
@@ -160,7 +166,9 @@ def _phase_guess(guess, k):
         return None
     phases = getattr(guess, "phases", None)
     if not phases:
-        raise OcframeError("a multi-phase problem continues from a multi-phase solution; the guess has no phases")
+        raise OcframeError("a multi-phase problem starts from its phases' own [guess] tables or from a "
+                           "multi-phase Solution (continuation); perturbed starts of one [guess] are not "
+                           "available for it")
     return phases[min(k, len(phases) - 1)]
 
 
@@ -209,6 +217,9 @@ def _link(pp, root, before, after, k):
     block.q = pyo.Constraint(range(n), rule=lambda _, j: ma.q[first, j] - mb.q[last, j] == 0)
     if ph.transition == "continuous":
         block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
+        # The torques too: an actuator does not jump because a contact ends or starts, and so a
+        # problem cut into phases at any time is the same problem (tests/test_phases.py).
+        block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: ma.tau[first, a] - mb.tau[last, a] == 0)
         return {}
     ctx = after.ctx
     points = [(spec, f) for spec, contrib, _ in after.contributions.values() for f in contrib.forces]
@@ -241,6 +252,14 @@ def _link(pp, root, before, after, k):
         out.update({s: block.impulse[i] for i, s in enumerate(lam)})
         return out
 
+    # Start value: the impulse that best explains the start values' jump of q' (zero would leave
+    # the momentum rows far from held and send Ipopt away from a good guess).
+    q0 = np.array([pyo.value(mb.q[last, j]) for j in range(n)])
+    jump = np.array([pyo.value(ma.qd[first, j]) - pyo.value(mb.qd[last, j]) for j in range(n)])
+    A = np.asarray(sp.lambdify(ctx.q, sp.Matrix(force_rows).jacobian(sp.Matrix(lam)), "numpy")(*q0), float)
+    start = np.linalg.lstsq(A, ctx.model.mass_matrix(q0) @ jump, rcond=None)[0]
+    for i, v in enumerate(start):
+        block.impulse[i].set_value(max(float(v), 0.0) if i in unilateral else float(v))
     add_constraint_family(block, "momentum", rows, tuple(ctx.q) + tuple(ctx.qd) + qd_after + tuple(lam),
                           point_vars, (ctx.t,), [[0.0]], 0.0, 0.0, [0], labels=ctx.joint_names)
     cone = []  # |sum Lambda_x| <= f sum Lambda_y over each contact's points, like its forces
@@ -279,6 +298,11 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     from ._solve import DEFAULT_REFINE, _count_earlier, run_ipopt
 
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times and durations
+    for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
+        part = _phase_guess(guess, k) if guess is not None and not isinstance(guess, dict) else None
+        if part is not None and ph.problem.duration_bounds is not None:
+            lo, hi = ph.problem.duration_bounds
+            ph.problem.duration = float(np.clip(part.duration, lo, hi))
     rounds = int(pp.solver.get("refine", DEFAULT_REFINE))
     tol = float(pp.solver.get("refine_tol", 1e-6))
     added = [[t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]

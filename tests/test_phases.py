@@ -1,0 +1,218 @@
+"""Multi-phase problems (ocframe.phases): cutting a problem into phases changes nothing, an impact
+obeys the impulse-momentum balance, results save and load per phase, bad input is refused."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ocframe import OcframeError, Solution, load_model, solve
+from ocframe._problem import load_problem
+
+DATA = Path(__file__).resolve().parent / "data"
+DI = DATA / "double_integrator_phases.toml"
+ROD = DATA / "rod_impact.toml"
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(t1=st.floats(0.05, 0.95), n1=st.integers(1, 4), n2=st.integers(1, 4))
+def test_cutting_the_double_integrator_anywhere_keeps_its_optimum(t1, n1, n2):
+    """J = 6 (u = 6 - 12 t) whatever the cut and the elements of each phase; the second phase's free
+    duration makes up the fixed total of 1 s."""
+    sol = solve(DI, overrides={"t1": t1, "N1": n1, "N2": n2})
+    assert sol.success
+    assert sol.objective == pytest.approx(6.0, rel=1e-6)
+    assert [p.duration for p in sol.phases] == pytest.approx([t1, 1.0 - t1], rel=1e-7)
+    tr = sol.trajectory(np.linspace(0.0, 1.0, 41))
+    assert np.asarray(tr["tau"])[:, 0] == pytest.approx(6.0 - 12.0 * tr["t"], abs=1e-5)
+
+
+PENDULUM_PHASES = """
+model = "{model}"
+[parameters]
+t1 = 0.5
+[parameterization]
+plugin = "collocation"
+N = 4
+[cost]
+plugin = "sthenic"
+weights = 1.0
+[[phases]]
+name = "down"
+duration = "$t1"
+guess = {{ initial = [-1.5707963267948966], final = [{mid}] }}
+[[phases.constraints]]
+plugin = "initial-state"
+q = -1.5707963267948966
+qd = 0.0
+[[phases]]
+name = "up"
+duration = {rest}
+guess = {{ initial = [{mid}], final = [1.5707963267948966] }}
+[[phases.constraints]]
+plugin = "final-state"
+q = 1.5707963267948966
+qd = 0.0
+"""
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.function_scoped_fixture])
+@given(t1=st.floats(0.15, 1.35))
+def test_cutting_the_pendulum_swing_up_keeps_its_optimum(tmp_path, t1):
+    """The pendulum swing-up (T = 1.5 s) cut at t1 into 4 + 4 elements against the same problem in
+    one phase on the same 8 elements (the cut a node of its mesh): the same optimum."""
+    T = 1.5
+    mid = -np.pi / 2 + np.pi * t1 / T
+    phased = tmp_path / "phased.toml"
+    phased.write_text(PENDULUM_PHASES.format(model=DATA / "pendulum.toml", mid=mid, rest=T - t1))
+    one = tmp_path / "one.toml"
+    mesh = np.concatenate([np.linspace(0, t1, 5), np.linspace(t1, T, 5)[1:]]) / T
+    one.write_text(f'extends = "{DATA / "pendulum_swingup.toml"}"\nmodel = "{DATA / "pendulum.toml"}"\n'
+                   f'[parameterization]\nplugin = "collocation"\nN = 8\nmesh = {mesh.tolist()}\n')
+    a = solve(phased, overrides={"t1": float(t1)})
+    b = solve(one)
+    assert a.success and b.success
+    assert a.objective == pytest.approx(b.objective, rel=1e-6)
+    t = np.linspace(0, T, 31)
+    assert np.asarray(a.trajectory(t)["q"]) == pytest.approx(np.asarray(b.trajectory(t)["q"]), abs=1e-5)
+
+
+@pytest.fixture(scope="module")
+def rod():
+    return solve(ROD)
+
+
+def test_impact_obeys_the_impulse_momentum_balance(rod, tmp_path):
+    """At the impact, q is continuous, M(q) (q'+ - q'-) = J_end(q)^T Lambda and the point that hits
+    the floor is at rest just after (plastic); the impulse pushes (Lambda_y >= 0) within the
+    friction cone (f = 1). Checked on the live solution and on the saved files."""
+    assert rod.success
+    model = load_model(DATA / "free_pendulum.toml")
+    rod.save(tmp_path / "rod")
+    for sol in (rod, Solution.load(tmp_path / "rod")):
+        fall, stick = sol.phases
+        before = fall.trajectory(np.array([fall.duration]))
+        after = stick.trajectory(np.array([0.0]))
+        q = np.asarray(before["q"])[0]
+        assert np.asarray(after["q"])[0] == pytest.approx(q, abs=1e-9)
+        jump = np.asarray(after["qd"])[0] - np.asarray(before["qd"])[0]
+        impulse = stick.extra["phase"]["impulse"]
+        lam = np.array([impulse["x_end"], impulse["y_end"]])
+        J = model.point_jacobian("end", q)
+        lhs, rhs = model.mass_matrix(q) @ jump, J.T @ lam
+        assert np.abs(jump).max() > 0.5  # a real impact, not a continuous touch-down
+        assert lhs == pytest.approx(rhs, abs=1e-6 * max(1.0, np.abs(lhs).max()))
+        assert J @ np.asarray(after["qd"])[0] == pytest.approx(np.zeros(2), abs=1e-7)
+        assert model.point("end", q)[1] == pytest.approx(0.0, abs=1e-8)  # on the floor
+        assert lam[1] > 0 and abs(lam[0]) <= lam[1] * (1 + 1e-6)
+
+
+def test_results_per_phase_and_whole(rod, tmp_path):
+    out = rod.save(tmp_path / "rod")
+    d = json.loads((out / "solution.json").read_text())
+    names = [p["phase"]["name"] for p in d["phases"]]
+    assert names == ["fall", "stick"]
+    assert d["duration"] == pytest.approx(sum(p["duration"] for p in d["phases"]))
+    assert d["J"] == pytest.approx(sum(p["J"] for p in d["phases"]), rel=1e-9)
+    assert d["phases"][0]["duration_bounds"] == [0.1, 1.0]
+    assert all("physics" in p and "violations" in p for p in d["phases"])
+    assert d["status_code"] == 0 and "stick.c1_contact.friction" in d["violations"]
+    with open(out / "trajectory.csv") as f:
+        rows = list(csv.DictReader(f))
+    phase = np.array([float(r["phase"]) for r in rows])
+    t = np.array([float(r["t"]) for r in rows])
+    assert set(phase) == {0.0, 1.0} and np.all(np.diff(t) >= 0) and np.all(np.diff(phase) >= 0)
+    fy = np.array([float(r["F_y_end"]) for r in rows])
+    assert np.all(fy[phase == 0] == 0) and np.all(fy[phase == 1] >= -1e-6)  # no contact in the fall
+    loaded = Solution.load(out)
+    assert [p.duration for p in loaded.phases] == pytest.approx([p.duration for p in rod.phases])
+    assert loaded.trajectory(np.array([0.1, 0.45]))["q"] == pytest.approx(
+        rod.trajectory(np.array([0.1, 0.45]))["q"], abs=1e-4)
+
+
+def test_continuation_from_a_saved_multi_phase_solution(rod, tmp_path):
+    again = solve(ROD, guess=Solution.load(rod.save(tmp_path / "rod")))
+    assert again.success and again.objective == pytest.approx(rod.objective, rel=1e-5)
+    assert again.iterations < rod.iterations
+
+
+def test_sweep_and_check_on_a_multi_phase_problem(tmp_path, capsys):
+    from ocframe._checks import run_checks
+    from ocframe._sweep import run_sweep
+
+    sweep = tmp_path / "cut.toml"
+    sweep.write_text(f'problem = "{DI}"\nname = "cut"\n[grid]\nt1 = [0.3, 0.6]\n'
+                     '[continuation]\nparameter = "t1"\n')
+    assert run_sweep(sweep, tmp_path / "out", workers=1) == 0
+    with open(tmp_path / "out" / "table.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [float(r["J"]) for r in rows] == pytest.approx([6.0, 6.0], rel=1e-6)
+    point = next(p for p in (tmp_path / "out").rglob("solution.json"))
+    run_checks(point.parent)
+    checks = json.loads((point.parent / "checks.json").read_text())
+    assert set(checks["physics"]["phases"]) == {"first", "second"}
+    assert checks["physics"]["phases"]["first"]["eom_residual"]["max"] < 1e-6
+
+
+def _phased(tmp_path, text, name="bad.toml"):
+    path = tmp_path / name
+    path.write_text(text.replace("MODEL", str(DATA / "free_pendulum.toml")))
+    return path
+
+
+BASE = """
+model = "MODEL"
+[parameterization]
+plugin = "collocation"
+N = 3
+[cost]
+plugin = "sthenic"
+weights = 1.0
+"""
+
+
+def test_bad_input_names_the_file_the_phase_and_the_fix(tmp_path):
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\n[[phases]]\nname = "b"\n'
+                  'duration = 0.2\ntransition = "impact"\n[[phases.constraints]]\nplugin = "contact"\n'
+                  'points = { tow = "ground" }\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: phase 'b': \[\[constraints\]\] #1 \(contact\): .*"
+                                           r"unknown point 'tow'; the points are end"):
+        solve(bad)
+    other = tmp_path / "other.toml"
+    other.write_text((DATA / "free_pendulum.toml").read_text().replace(
+        'name = "tip"', 'name = "tip2"').replace('joint = "bend"', 'joint = "knee"').replace(
+        'link = "tip"', 'link = "tip2"'))
+    bad = _phased(tmp_path, BASE + f'[[phases]]\nname = "a"\nduration = 0.2\n[[phases]]\nname = "b"\n'
+                  f'duration = 0.2\nmodel = "{other}"\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: phase 'b': its model other\.toml has the coordinates "
+                                           r"\(root_x, root_y, root_angle, knee\), phase 'a' has .*bend.*give both "
+                                           r"phases one model"):
+        solve(bad)
+    bad = _phased(tmp_path, 'duration = 1.0\n' + BASE + '[[phases]]\nname = "a"\nduration = { guess = 0.2, '
+                  'lower = 0.1, upper = 0.3 }\n[[phases]]\nname = "b"\nduration = 0.4\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: duration: the phases' durations add up to between 0\.5 "
+                                           r"and 0\.7 s, which cannot make the total of 1 s; widen"):
+        load_problem(bad)
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\ntransition = "impact"\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: phase 'a': transition: the first phase has none"):
+        load_problem(bad)
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\n[[phases]]\nname = "b"\n'
+                  'duration = 0.2\ntransition = "bounce"\n')
+    with pytest.raises(OcframeError, match=r"phase 'b': transition: expected one of continuous, impact"):
+        load_problem(bad)
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\n[[phases]]\nname = "b"\n'
+                  'duration = 0.2\ntransition = "impact"\n')
+    with pytest.raises(OcframeError, match=r"phase 'b': transition = \"impact\" needs a contact that starts"):
+        solve(bad)
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\n')
+    with pytest.raises(OcframeError, match=r"bad\.toml: phase 'a': missing duration"):
+        load_problem(bad)
+    bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\ncontacts = 1\n')
+    with pytest.raises(OcframeError, match=r"phase 'a': unknown key 'contacts'; a phase's keys are"):
+        load_problem(bad)

@@ -93,6 +93,13 @@ def load_phases(path: Path, data: dict, params: dict) -> PhasedProblem:
     tables = data["phases"]
     if not isinstance(tables, list) or not tables:
         raise OcframeError(f"{name}: phases: expected a list of [[phases]] tables, each with a name and a duration")
+    if data.get("report"):
+        raise OcframeError(f"{name}: [report]: not available for a multi-phase problem; solution.json has each "
+                           "phase's states at its start and end in trajectory.csv (the phase column)")
+    if "residual_tol" in data.get("solver", {}) or "dense_start" in data.get("solver", {}):
+        key = "residual_tol" if "residual_tol" in data.get("solver", {}) else "dense_start"
+        raise OcframeError(f"{name}: [solver] {key}: not available for a multi-phase problem (its phases are "
+                           "solved together from their guesses); give each phase the N it needs, or remove it")
     shared = {k: v for k, v in data.items() if k not in ("phases", "duration", "name", "description", "report")}
     phases, seen = [], set()
     for k, table in enumerate(tables, start=1):

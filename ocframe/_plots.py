@@ -190,15 +190,21 @@ def _ground(ax, lo, hi):
 
 
 def _held_points(sol, model, traj):
-    """Positions at t = 0 of the points a contact holds in both directions (the bar, a pivot)."""
+    """Positions of the points a contact holds in both directions (the bar, a pivot) where it
+    starts holding them: at t = 0, or at the start of the phase that holds them."""
     if model is None:
         return []
-    q0 = np.asarray(traj["q"])[:1]
+    phase = np.asarray(traj.get("phase", np.zeros(len(traj["t"]))))
+    out = []
     try:
-        return [np.asarray(model.point(f["point"], q0))[0]
-                for f in sol.extra.get("contact_forces", []) or [] if f.get("columns", [None])[0] is not None]
+        for k, part in enumerate(sol.phases or [sol]):
+            rows = np.nonzero(np.rint(phase) == k)[0][:1]
+            q0 = np.asarray(traj["q"])[rows]
+            out += [np.asarray(model.point(f["point"], q0))[0] for f in part.extra.get("contact_forces", []) or []
+                    if len(rows) and f.get("columns", [None])[0] is not None]
     except OcframeError:  # a model file edited since the solve: no marks, the plots still come
         return []
+    return out
 
 
 def _draw_held(ax, L):

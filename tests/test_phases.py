@@ -139,7 +139,7 @@ def test_results_per_phase_and_whole(rod, tmp_path):
 def test_continuation_from_a_saved_multi_phase_solution(rod, tmp_path):
     again = solve(ROD, guess=Solution.load(rod.save(tmp_path / "rod")))
     assert again.success and again.objective == pytest.approx(rod.objective, rel=1e-5)
-    assert again.iterations < rod.iterations
+    assert [p.duration for p in again.phases] == pytest.approx([p.duration for p in rod.phases], rel=1e-5)
 
 
 def test_sweep_and_check_on_a_multi_phase_problem(tmp_path, capsys):

@@ -1,0 +1,203 @@
+"""Tracking: J_track = integral of sum_c w_c (y_c(t) - r_c(t))^2 dt, a recorded movement followed.
+
+The record is a CSV file: a time column and one column per tracked quantity, at any sampling
+(not necessarily uniform). ``q_<joint>`` is a joint coordinate (radians, or degrees with
+``unit = "deg"``), ``x_<point>`` and ``y_<point>`` a point's position in metres (a named point of
+the model, ``com``, ``com:<link>``, ``distal:<link>``, ...). ocframe's own trajectory.csv has this
+form, so a saved solution can be tracked as it is (choose its ``q_*`` columns with ``columns``).
+
+Between samples the record is interpolated linearly. Compiled expressions see time only as the
+symbol ``t``, so the interpolant is written in closed form, A + B t + sum_k c_k |t - t_k|: it
+equals numpy.interp at every point, and as a function of the parameter t alone it adds nothing
+to the derivatives.
+
+``with = { plugin = "mixed", alpha = 0.01 }`` adds another cost's terms, times ``with_weight``:
+J = J_track + with_weight * J_other, the composition that docs/tracking.md sweeps over alpha.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from ocframe import OcframeError, load_plugin
+from ocframe.protocols import REQUIRED, Contribution, Integral, Option, Plugin, check_options
+
+
+def read_record(path: Path, time_column: str, columns=None):
+    """(times, {column: values}) of a record; every fault is one line naming file, column and fix."""
+    if not path.is_file():
+        raise OcframeError(f"tracking: file {path} does not exist; give the recorded movement's CSV "
+                           "as file = \"...\" (relative to the problem file)")
+    with path.open(newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    if len(rows) < 3:
+        raise OcframeError(f"tracking: file {path} has {max(len(rows) - 1, 0)} data rows; a record needs a "
+                           "header line and at least 2 rows of samples")
+    header = [h.strip() for h in rows[0]]
+    if time_column not in header:
+        raise OcframeError(f"tracking: file {path} has no time column {time_column!r} (its columns are "
+                           f"{', '.join(header)}); name it in the header or set time = \"<column>\"")
+    wanted = [h for h in header if h != time_column] if columns is None else list(columns)
+    for c in wanted:
+        if c not in header:
+            raise OcframeError(f"tracking: file {path} has no column {c!r} (its columns are "
+                               f"{', '.join(header)}); fix option 'columns' or the file's header")
+    data = {}
+    for c in [time_column] + wanted:
+        k = header.index(c)
+        vals = []
+        for line, row in enumerate(rows[1:], start=2):
+            cell = row[k].strip() if k < len(row) else ""
+            try:
+                v = float(cell)
+            except ValueError:
+                v = math.nan
+            if not math.isfinite(v):
+                raise OcframeError(f"tracking: file {path}, line {line}, column {c!r}: {cell!r} is not a "
+                                   "finite number; write every sample as a number (no gaps)")
+            vals.append(v)
+        data[c] = np.asarray(vals)
+    t = data.pop(time_column)
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0))
+        raise OcframeError(f"tracking: file {path}, column {time_column!r}: times must increase, line {k + 3} "
+                           f"has {t[k + 1]:g} s after {t[k]:g} s; sort the samples and drop repeated times")
+    return t, data
+
+
+def hinge_interpolant(t_sym, times, values):
+    """The piecewise-linear interpolant of (times, values) as A + B t + sum_k c_k |t - t_k|."""
+    s = np.diff(values) / np.diff(times)  # slope of each interval
+    c = np.diff(s) / 2  # half the change of slope at each inner sample
+    inner = times[1:-1]
+    b = s[0] + c.sum()
+    a = values[0] - s[0] * times[0] - float(c @ inner)
+    return sp.Float(a) + sp.Float(b) * t_sym + sum(sp.Float(ck) * sp.Abs(t_sym - sp.Float(tk))
+                                                   for ck, tk in zip(c, inner) if ck != 0.0)
+
+
+def _quantities(ctx, columns, where):
+    """Per column: (expression of the pointwise symbols, numeric function of a trajectory, angular)."""
+    out = {}
+    for col in columns:
+        kind, _, name = col.partition("_")
+        if kind == "q" and name in ctx.joint_names:
+            j = ctx.joint_names.index(name)
+            out[col] = (ctx.q[j], lambda traj, j=j: np.asarray(traj["q"])[:, j], ctx.model.angular[j])
+        elif kind in ("x", "y") and name:
+            try:
+                pos = ctx.model.sym_point(name)[0]
+            except (KeyError, OcframeError, ValueError):
+                raise _no_quantity(ctx, where, col) from None
+            k = "xy".index(kind)
+            f = sp.lambdify(ctx.q, pos[k], "numpy")
+            out[col] = (pos[k], lambda traj, f=f: np.broadcast_to(f(*np.asarray(traj["q"]).T),
+                                                                   (len(traj["t"]),)), False)
+        else:
+            raise _no_quantity(ctx, where, col)
+    return out
+
+
+def _no_quantity(ctx, where, col):
+    return OcframeError(f"tracking: file {where}, column {col!r} names no joint or point; name columns "
+                        f"q_<joint> (joints: {', '.join(ctx.joint_names)}) or x_<point>, y_<point> "
+                        f"(points: {', '.join(list(ctx.model.point_names) + ['com'])}), or leave it out "
+                        "of option 'columns'")
+
+
+def build(ctx, opts):
+    if ctx.duration_bounds is not None:
+        raise ctx.error("file", "a record has its own time line, so tracking needs a fixed duration: give the "
+                                "problem duration = <s> (the record's length)")
+    path = Path(opts["file"])
+    if not path.is_absolute():
+        path = Path(getattr(ctx, "problem_dir", ".")) / path
+    times, data = read_record(path, opts["time"], opts["columns"])
+    T, tol = ctx.duration, 1e-9 * max(1.0, ctx.duration)
+    if times[0] > tol or times[-1] < T - tol or times[0] < -tol or times[-1] > T + tol:
+        raise OcframeError(f"tracking: file {path}, column {opts['time']!r}: the samples span "
+                           f"[{times[0]:g}, {times[-1]:g}] s but the horizon is [0, {T:g}] s; the record must start "
+                           "at 0 and end at the duration: shift or trim its times, or set the problem's duration")
+    quantities = _quantities(ctx, list(data), path)
+    given = opts["weights"] or {}
+    for name in given:
+        if name not in data:
+            raise ctx.error("weights", f"{name!r} is not a tracked column (they are {', '.join(data)}); "
+                                       "give weights = { <column> = <number> } for tracked columns")
+    weights = {}
+    for c in data:
+        w = given.get(c, 1.0)
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+            raise ctx.error("weights", f"{c} = {w!r}: expected a number >= 0")
+        weights[c] = float(w)
+    scale = [math.pi / 180 if (opts["unit"] == "deg" and angular) else 1.0 for _, _, angular in quantities.values()]
+    record = {c: data[c] * f for c, f in zip(data, scale)}
+    integrand = sum(weights[c] * (expr - hinge_interpolant(ctx.t, times, record[c])) ** 2
+                    for c, (expr, _, _) in quantities.items() if weights[c] != 0.0)
+    terms = [Integral("J_track", integrand)]
+    contrib = Contribution(terms=terms)
+
+    def report(sol, traj):
+        # The distance on the solution's dense grid, by numpy's own interpolation of the record.
+        t = np.asarray(traj["t"])
+        out = {}
+        for c, (_, value, _) in quantities.items():
+            out[f"rms_{c}"] = float(np.sqrt(np.mean((value(traj) - np.interp(t, times, record[c])) ** 2)))
+        sq = sum(weights[c] * (value(traj) - np.interp(t, times, record[c])) ** 2
+                 for c, (_, value, _) in quantities.items())
+        out["track_rms"] = float(np.sqrt(np.trapezoid(sq, t) / (t[-1] - t[0]) / max(sum(weights.values()), 1e-300)))
+        return out
+
+    if opts["with_weight"] < 0:
+        raise ctx.error("with_weight", f"expected a weight >= 0, given {opts['with_weight']}")
+    reports = [report]
+    other = opts["with"]
+    if other and opts["with_weight"] != 0.0:  # at weight 0 an energetic term's slacks would float free
+        other = dict(other)
+        name = other.pop("plugin", None)
+        if not isinstance(name, str):
+            raise ctx.error("with", "expected a table naming the other cost, e.g. "
+                                    "with = { plugin = \"mixed\", alpha = 0.01 }")
+        if name == "tracking":
+            raise ctx.error("with", "tracking cannot be composed with itself; list every column in one record")
+        plugin = load_plugin("costs", name)
+        ctx.plugin = name  # its errors name it, not tracking
+        try:
+            o = plugin.build(ctx, check_options(plugin, other, f"tracking, option 'with' ({name})"))
+        finally:
+            ctx.plugin = "tracking"
+        for term in o.terms:
+            term.coefficient *= opts["with_weight"]
+        contrib = Contribution(terms=terms + o.terms, constraints=o.constraints, auxiliaries=o.auxiliaries)
+        if o.report is not None:
+            reports.append(o.report)
+    def all_reports(sol, traj):
+        out = {}
+        for r in reports:
+            out.update(r(sol, traj))
+        return out
+
+    contrib.report = all_reports
+    return contrib
+
+
+plugin = Plugin(
+    name="tracking",
+    description="Tracking: J_track = integral sum w_c (y_c - recorded_c)^2 dt of a CSV record (joints, points)",
+    options={
+        "file": Option(REQUIRED, "the recorded movement: a CSV file (relative to the problem file) with a time "
+                             "column and columns q_<joint>, x_<point>, y_<point>", kind="str"),
+        "columns": Option(None, "the columns to track (default: every column but the time)", kind="names"),
+        "time": Option("t", "name of the time column, in seconds", kind="str"),
+        "unit": Option("rad", "unit of the q_<joint> columns' angles", kind="str", choices=("rad", "deg")),
+        "weights": Option(None, "w_c per column, { <column> = <number> } (default 1; 1/rad^2 or 1/m^2)",
+                          kind="table"),
+        "with": Option(None, "another cost added to J_track, { plugin = \"<cost>\", <its options> }", kind="table"),
+        "with_weight": Option(1.0, "weight of the other cost: J = J_track + with_weight * J_other", kind="float"),
+    },
+    build=build,
+)

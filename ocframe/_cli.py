@@ -1,4 +1,4 @@
-"""The ``ocframe`` command line: plugins, model, solve, sweep, plot, check."""
+"""The ocframe command line: plugins, model, solve, sweep, plot, check (docs/cli.md)."""
 from __future__ import annotations
 
 import argparse
@@ -141,32 +141,76 @@ def cmd_sweep(args):
     return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers)
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(prog="ocframe", description=__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True)
-    s = sub.add_parser("plugins", help="list every installed plugin")
+DESCRIPTION = """\
+ocframe: optimal control of planar multibody movement, gymnastic skills first.
+
+A model file describes the body (a tree of rigid links), a problem file the movement to find
+(its cost, constraints and duration); ocframe builds the discretized problem and solves it with
+Ipopt. Run 'ocframe solve' with no argument for the reference example, the raising phase of a
+floor handstand."""
+
+EPILOG = """\
+examples:
+  ocframe solve                                     the constrained handstand, alpha = 0.01, N = 20
+  ocframe solve examples/handstand/free.toml --set alpha=0.05 --set N=10 --out results/free
+  ocframe sweep examples/handstand/table2.toml --out results/table2
+  ocframe check results/free
+
+'ocframe COMMAND --help' describes one command."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (docs/cli.md is tested against it)."""
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="ocframe", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"ocframe {__version__}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND", help="the command to run")
+    s = sub.add_parser("plugins", help="list every installed plugin",
+                       description="List every installed plugin (parameterizations, costs, constraints, "
+                                   "checkers) with its provider and a one-line description.")
     s.set_defaults(fn=cmd_plugins)
-    s = sub.add_parser("model", help="print a model's tree, masses and equation sizes")
-    s.add_argument("file")
+    s = sub.add_parser("model", help="print a model's tree, masses and equation sizes",
+                       description="Read a model file and print its tree of links, masses and the sizes "
+                                   "of its equations of motion.")
+    s.add_argument("file", help="the model file (TOML), e.g. examples/handstand/gymnast.toml")
     s.set_defaults(fn=cmd_model)
-    s = sub.add_parser("solve", help="solve a problem file (default: the constrained handstand)")
-    s.add_argument("problem", nargs="?")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a [parameters] value")
+    s = sub.add_parser("solve", help="solve a problem file (default: the constrained handstand)",
+                       description="Solve one problem file and save solution.json, trajectory.csv and "
+                                   "figures in the output directory.")
+    s.add_argument("problem", nargs="?", help="the problem file (TOML); without it, the constrained "
+                                              "handstand examples/handstand/constrained.toml")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="change one value of the problem's [parameters], e.g. --set alpha=0.05; repeat "
+                        "for several")
     s.add_argument("--out", help="output directory (default results/<problem name>)")
-    s.add_argument("--no-plots", action="store_true")
+    s.add_argument("--no-plots", action="store_true", help="save the solution without drawing its figures")
     s.set_defaults(fn=cmd_solve)
-    s = sub.add_parser("sweep", help="solve a grid of parameter values")
-    s.add_argument("sweep")
-    s.add_argument("--out")
-    s.add_argument("--workers", type=int, default=None)
+    s = sub.add_parser("sweep", help="solve a grid of parameter values",
+                       description="Solve a problem file at every point of a grid of its [parameters] "
+                                   "(a sweep file, docs/sweeps.md) and tabulate the results.")
+    s.add_argument("sweep", help="the sweep file (TOML), e.g. examples/handstand/table2.toml")
+    s.add_argument("--out", help="output directory (default results/<sweep name>)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="number of solves run at once (default: the number of processor cores)")
     s.set_defaults(fn=cmd_sweep)
-    s = sub.add_parser("plot", help="figures of a saved solution")
-    s.add_argument("dir")
-    s.add_argument("--no-gif", action="store_true")
+    s = sub.add_parser("plot", help="figures of a saved solution",
+                       description="Draw the figures of a saved solution (a directory written by "
+                                   "ocframe solve) and print their paths.")
+    s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
+    s.add_argument("--no-gif", action="store_true", help="skip the animation (the slowest figure)")
     s.set_defaults(fn=cmd_plot)
-    s = sub.add_parser("check", help="run every checker on a saved solution")
-    s.add_argument("dir")
+    s = sub.add_parser("check", help="run every checker on a saved solution",
+                       description="Run every installed checker (the physics report, the PMP bang-off-bang "
+                                   "report) on a saved solution.")
+    s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
     s.set_defaults(fn=cmd_check)
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
     args = p.parse_args(argv)
     try:
         return args.fn(args) or 0

@@ -1,6 +1,8 @@
 """The tracking criterion (plugins/ocframe_std/tracking.py): its interpolant, its recovery of a
 known movement from a noisy record, and its refusals of bad records."""
 import importlib.util
+import io
+import re
 import math
 from pathlib import Path
 
@@ -135,3 +137,47 @@ def test_tracking_recovers_the_movement_within_the_noise(truth_and_tracked):
     assert np.all(rms < 0.5 * sd), np.degrees(rms)
     # and it fits the record to about the noise: neither overfitting it nor missing it
     assert 0.5 * sd < tracked.costs["track_rms"] < 1.2 * sd
+
+
+def _alpha_module():
+    spec = importlib.util.spec_from_file_location("tracking_alpha", HANDSTAND / "tracking_alpha.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _sweep(tmp_path, grid, continuation):
+    from ocframe._sweep import run_sweep
+
+    text = (HANDSTAND / "tracking-sweep.toml").read_text()
+    text = text.replace('problem = "tracking.toml"', f'problem = "{(HANDSTAND / "tracking.toml").as_posix()}"')
+    text = re.sub(r"alpha = \[[^\]]*\]", "alpha = " + repr(grid), text)
+    if not continuation:
+        text = text.replace('[continuation]\nparameter = "alpha"\n', "")
+    (tmp_path / "sweep.toml").write_text(text)
+    out = tmp_path / "out"
+    run_sweep(tmp_path / "sweep.toml", out, workers=1, stream=io.StringIO())
+    return out
+
+
+def test_alpha_of_the_record_is_recovered_among_its_neighbours(tmp_path):
+    """The recipe of docs/tracking.md on the record made at alpha = 0.05: of 0.1, 0.05 and 0.02,
+    0.05's optimum of J_track + weight J_mixed is the closest to the record."""
+    rec = _record_module()
+    rows = _alpha_module().distances(_sweep(tmp_path, [0.1, rec.ALPHA, 0.02], False),
+                                     HANDSTAND / "tracking-record.csv")
+    assert [r[0] for r in rows] == [0.02, rec.ALPHA, 0.1] and all(r[2] for r in rows)
+    best = _alpha_module().closest(rows)
+    assert best[0] == rec.ALPHA, rows
+
+
+@pytest.mark.slow
+def test_alpha_of_the_record_is_recovered_on_the_documented_grid(tmp_path):
+    """The whole documented sweep (tracking-sweep.toml, 7 values of alpha from 1 to 0)."""
+    import tomllib
+
+    rec = _record_module()
+    grid = tomllib.loads((HANDSTAND / "tracking-sweep.toml").read_text())["grid"]["alpha"]
+    rows = _alpha_module().distances(_sweep(tmp_path, grid, True), HANDSTAND / "tracking-record.csv")
+    assert len(rows) == len(grid) and all(r[2] for r in rows)
+    assert _alpha_module().closest(rows)[0] == rec.ALPHA, rows

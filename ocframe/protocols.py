@@ -1,11 +1,11 @@
 """The plugin contract: what ocframe hands to a plugin and what the plugin gives back.
 
-There are four entry-point groups (see :mod:`ocframe._registry`). A plugin is any object -- a module
+There are four entry-point groups (see ``ocframe._registry``). A plugin is any object -- a module
 or an instance -- with these attributes:
 
 ``ocframe.costs`` and ``ocframe.constraints``
     ``name`` (str), ``description`` (str, first line shown by ``ocframe plugins``),
-    ``options`` (dict name -> :class:`Option`), and
+    ``options`` (dict name -> ``Option``), and
     ``build(ctx: Context, options: dict) -> Contribution``, called once per problem, after the
     parameterization has laid out its time points and before the solve. ``options`` holds every
     declared option (given or default), already checked.
@@ -16,19 +16,19 @@ or an instance -- with these attributes:
     forces may be posed; ``"free-duration"`` -- it makes ``ctx.duration_bounds`` a variable;
     ``"refine"`` -- it takes ``extra_times``), and
     ``build(ctx: Context, options: dict) -> ocframe.transcription.Transcription``, built from the
-    public names of :mod:`ocframe.transcription` only (see docs/plugins.md).
+    public names of ``ocframe.transcription`` only (see docs/plugins.md).
 
 ``ocframe.checkers``
     ``name``, ``description``, ``options``, and ``check(solution, options: dict) -> dict``
     (JSON-serializable), run by ``ocframe check`` on a saved solution.
 
 Everything a cost or constraint says is written in the *pointwise* SymPy symbols of one time point,
-found on the :class:`Context`: ``ctx.q``, ``ctx.qd``, ``ctx.qdd``, ``ctx.tau`` and ``ctx.qddd`` (the
+found on the ``Context``: ``ctx.q``, ``ctx.qd``, ``ctx.qdd``, ``ctx.tau`` and ``ctx.qddd`` (the
 jerk d3q/dt3, for criteria such as minimum jerk; tuples, one per joint), ``ctx.t``, named points' kinematics ``ctx.point(name)``, and the root wrench
 ``ctx.root_wrench()``. ocframe places each expression at the time points the plugin asks for
 (``at``), compiles it once with exact derivatives, and evaluates it vectorized.
 
-Errors: a plugin raises :class:`ocframe.OcframeError` (``ctx.error(...)`` builds one that names the
+Errors: a plugin raises ``ocframe.OcframeError`` (``ctx.error(...)`` builds one that names the
 plugin and option) for bad options; ocframe adds the problem file and key.
 """
 from __future__ import annotations

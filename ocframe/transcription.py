@@ -1,13 +1,13 @@
 """From a problem to one Pyomo model: the parameterization's time points, then every plugin's rows.
 
 The public part -- what a parameterization plugin needs (docs/plugins.md, "Writing a
-parameterization") -- is :class:`Transcription`, :func:`add_pointwise_variables`,
-:func:`guess_trajectory` (the problem's initial guess as functions of time) and
-:func:`add_constraint_family` (rows over any grouping of variables, e.g. the elements of a
+parameterization") -- is ``Transcription``, ``add_pointwise_variables``,
+``guess_trajectory`` (the problem's initial guess as functions of time) and
+``add_constraint_family`` (rows over any grouping of variables, e.g. the elements of a
 collocation whose equations are nonlinear, compiled once and evaluated vectorized). The rest is
 ocframe's own assembly.
 
-A parameterization plugin returns a :class:`Transcription`: a ``pyomo.environ.ConcreteModel``
+A parameterization plugin returns a ``Transcription``: a ``pyomo.environ.ConcreteModel``
 holding, at each of its P time points p, ``q[p, j]``, ``qd[p, j]``, ``qdd[p, j]`` and ``tau[p, j]``
 -- variables linked to its own parameters by linear constraints (the collocation equations) or
 linear Expressions of them (the spline's q, q', q'') -- plus named sets of points where things are

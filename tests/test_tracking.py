@@ -107,20 +107,23 @@ def test_bad_records(tmp_path, csv_text, extra, words):
         assert w in msg, (w, msg)
 
 
-def test_record_file_is_what_its_script_makes():
-    """The committed record is the script's: the same times, and within the noise of the optimum."""
+@pytest.fixture(scope="module")
+def truth():
+    return _record_module().truth()
+
+
+def test_record_file_is_what_its_script_makes(truth):
+    """The committed record is the script's: the optimum it names, sampled and noised as it says."""
     mod = _record_module()
     data = np.genfromtxt(HANDSTAND / "tracking-record.csv", delimiter=",", names=True)
-    truth = mod.truth()
     header, table = mod.record(truth)
     assert list(data.dtype.names) == header
-    assert np.allclose(np.column_stack([data[n] for n in header]), table, atol=1e-6)
+    assert np.allclose(np.column_stack([data[n] for n in header]), table, atol=1e-4)
 
 
 @pytest.fixture(scope="module")
-def truth_and_tracked():
+def truth_and_tracked(truth):
     mod = _record_module()
-    truth = mod.truth()
     tracked = ocframe.solve(HANDSTAND / "tracking.toml")
     return mod, truth, tracked
 

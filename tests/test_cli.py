@@ -80,3 +80,18 @@ def test_bad_input_is_one_line_and_status_2(capsys, tmp_path):
     assert main(["model", str(tmp_path / "missing.toml")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("ocframe: error: ") and "\n" not in err and "missing.toml" in err
+
+
+def test_help_examples_parse_and_name_real_files():
+    from ocframe._cli import EPILOG
+
+    p = build_parser()
+    lines = [ln.strip() for ln in EPILOG.splitlines() if ln.strip().startswith("ocframe ")]
+    assert len(lines) >= 3
+    for line in lines:
+        argv = line.split("  ")[0].split()[1:]  # the text after two spaces is the comment
+        args = p.parse_args(argv)
+        for name in ("problem", "sweep"):
+            value = getattr(args, name, None)
+            if value:
+                assert (ROOT / value).is_file(), line

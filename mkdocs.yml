@@ -58,6 +58,7 @@ nav:
       - Problem files: problems.md
       - Parameter sweeps: sweeps.md
       - Posing a new skill: skills.md
+      - Multi-phase skills: phases.md
       - Tracking a recorded movement: tracking.md
   - The handstand:
       - The problem: handstand-problem.md
@@ -75,4 +76,5 @@ nav:
       - ocframe.transcription: api-transcription.md
       - ocframe.spline: api-spline.md
       - ocframe.physics: api-physics.md
+      - ocframe.phases: api-phases.md
       - ocframe.pmp: api-pmp.md

@@ -761,6 +761,7 @@ class Solution:
                 start = pd["phase"]["start"]
                 own = {n: v[which == k] for n, v in rows.items()}
                 own["t"] = own["t"] - start
+                own["t"][np.abs(own["t"]) < 1e-9 * max(1.0, start)] = 0.0  # the phase's start, not 1e-12 s
                 sol.phases.append(cls._from_saved({**pd, "history": []}, own))
         sol.directory = directory
         return sol

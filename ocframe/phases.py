@@ -320,6 +320,8 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
         new = combine(built, *run_ipopt(built.model, pp, progress))
         if sol is not None:
             _count_earlier(new, sol)
+            for part in new.phases:  # one Ipopt run per round for all phases: the same totals
+                part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
         sol = new
         times = [sorted({round(t / p.duration, 12) for t in p._violating_times(tol)} - {round(s, 12) for s in a})
                  if _refines(ph) else [] for ph, p, a in zip(pp.phases, sol.phases, added)]
@@ -331,7 +333,8 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
             break
         for ph, p, a, extra in zip(pp.phases, sol.phases, added, times):
             a[:] = sorted(a + extra)
-            ph.problem.duration = p.duration
+            lo, hi = ph.problem.duration_bounds or (p.duration, p.duration)
+            ph.problem.duration = float(np.clip(p.duration, lo, hi))  # Ipopt may end a hair outside
             if a:
                 ph.problem.parameterization.options["extra_times"] = [f * p.duration for f in a]
     if len(history) > 1 or history[0]["added_points"]:

@@ -68,6 +68,9 @@ class _Loaded:
         self.model = model if model is not None else _load_model(raw.get("model_path"))
         self.parameters = self.sol.parameters or {}
         self.held = _held_points(self.sol, self.model, self.traj)
+        # The floor: the ground line of the contacts that hold points on it (y = 0 without any).
+        grounds = [f["ground"] for f in self.sol.extra.get("contact_forces", []) or [] if "ground" in f]
+        self.floor = float(min(grounds)) if grounds else 0.0
 
     @property
     def alpha(self):
@@ -144,11 +147,11 @@ def _shade(color, s):
     return tuple(w * c + (1 - w) * np.ones(3))
 
 
-def _draw_ground(ax, xlim, depth):
+def _draw_ground(ax, xlim, depth, floor=0.0):
     x0, x1 = xlim
-    ax.add_patch(Rectangle((x0, -depth), x1 - x0, depth, facecolor="none", edgecolor="#888888",
+    ax.add_patch(Rectangle((x0, floor - depth), x1 - x0, depth, facecolor="none", edgecolor="#888888",
                            hatch="////", linewidth=0, zorder=0))
-    ax.plot([x0, x1], [0, 0], color="#444444", lw=1.2, zorder=1)
+    ax.plot([x0, x1], [floor, floor], color="#444444", lw=1.2, zorder=1)
 
 
 def _draw_pose(ax, segs, k, root, s=1.0, lw=2.0, zorder=3, joints=True):
@@ -165,27 +168,27 @@ def _draw_pose(ax, segs, k, root, s=1.0, lw=2.0, zorder=3, joints=True):
 PAD = 0.08  # m of margin around the drawing
 
 
-def _extent(segs, pad=PAD):
-    """(lo, hi) of the drawing; the floor y = 0 is in view unless the body goes below it."""
+def _extent(segs, pad=PAD, floor=0.0):
+    """(lo, hi) of the drawing; the floor y = ``floor`` is in view unless the body goes below it."""
     pts = np.concatenate([np.concatenate([p, d]) for p, d in segs.values()])
     lo, hi = pts.min(0), pts.max(0)
-    if lo[1] >= -1e-3:
-        lo = np.array([lo[0], 0.0])
+    if lo[1] >= floor - 1e-3:
+        lo = np.array([lo[0], floor])
     return lo - pad, hi + pad
 
 
-def _floor(lo, hi):
+def _floor(lo, hi, floor=0.0):
     """(bottom of the axes, depth of the floor hatching or None when there is no floor in view)."""
     depth = 0.05 * (hi[1] - lo[1])
-    if lo[1] < -PAD - 1e-3:  # the body goes below y = 0 (_extent did not clip it): no floor
+    if lo[1] < floor - PAD - 1e-3:  # the body goes below the floor (_extent did not clip it): none
         return lo[1], None
-    return -depth, depth
+    return floor - depth, depth
 
 
-def _ground(ax, lo, hi):
-    bottom, depth = _floor(lo, hi)
+def _ground(ax, lo, hi, floor=0.0):
+    bottom, depth = _floor(lo, hi, floor)
     if depth is not None:
-        _draw_ground(ax, (lo[0], hi[0]), depth)
+        _draw_ground(ax, (lo[0], hi[0]), depth, floor)
     return bottom
 
 
@@ -230,8 +233,8 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     segs = stick_segments(model, L.traj["q"])
     root = model.root_link
     com = model.point("com", L.traj["q"])
-    lo, hi = _extent(segs)
-    bottom, _ = _floor(lo, hi)
+    lo, hi = _extent(segs, floor=L.floor)
+    bottom, _ = _floor(lo, hi, L.floor)
     T0, T1 = L.t[0], L.t[-1]
     span = hi - lo
     r = span[0] / (hi[1] - bottom)  # width / height of the data
@@ -268,7 +271,7 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     top = 3 + n_instants + 2
     ax.plot(com[:, 0], com[:, 1], ls=":", color="#2e8b57", lw=1.4, zorder=top)
     ax.plot(com[idx, 0], com[idx, 1], "o", ms=3, color="#2e8b57", zorder=top)
-    _ground(ax, lo, hi)
+    _ground(ax, lo, hi, L.floor)
     _draw_held(ax, L)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(bottom, hi[1])
@@ -286,7 +289,7 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     ts, idx = _instants(L.t, n_strip)
     for cell, k in zip(cells, idx):
         a = fig.add_subplot(cell)
-        _ground(a, lo, hi)
+        _ground(a, lo, hi, L.floor)
         _draw_held(a, L)
         _draw_pose(a, segs, k, root, s=1.0, lw=1.3)
         a.plot(com[k, 0], com[k, 1], "o", ms=3, color="#2e8b57", zorder=10)
@@ -307,8 +310,8 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
     model = L.model
     segs = stick_segments(model, L.traj["q"])
     com = model.point("com", L.traj["q"])
-    lo, hi = _extent(segs)
-    bottom, _ = _floor(lo, hi)
+    lo, hi = _extent(segs, floor=L.floor)
+    bottom, _ = _floor(lo, hi, L.floor)
     _, idx = _instants(L.t, frames)
     r = (hi[0] - lo[0]) / (hi[1] - bottom)
     size = (max(2.6, 0.86 * height * r / 0.96 + 0.1), height)
@@ -317,7 +320,7 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
         fig = Figure(figsize=size, dpi=dpi)
         canvas = FigureCanvasAgg(fig)
         ax = fig.add_axes([0.02, 0.02, 0.96, 0.86])
-        _ground(ax, lo, hi)
+        _ground(ax, lo, hi, L.floor)
         _draw_held(ax, L)
         ax.plot(com[: k + 1, 0], com[: k + 1, 1], ":", color="#2e8b57", lw=1.2)
         _draw_pose(ax, segs, k, model.root_link, lw=2.2)
@@ -551,7 +554,7 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
             raise ValueError("plot_comparison(kind='stick'): no model for these solutions "
                              "(no model_path in solution.json; pass model=)")
         segss = [stick_segments(L.model, L.traj["q"]) for L in Ls]
-        ext = [_extent(s) for s in segss]
+        ext = [_extent(s, floor=L.floor) for s, L in zip(segss, Ls)]
         lo = np.min([e[0] for e in ext], 0)
         hi = np.max([e[1] for e in ext], 0)
         n = len(Ls)
@@ -565,7 +568,7 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
                 _draw_pose(ax, segs, k, L.model.root_link, s=j / 10, lw=1.5, zorder=3 + j, joints=False)
             com = L.model.point("com", L.traj["q"])
             ax.plot(com[:, 0], com[:, 1], ":", color="#2e8b57", lw=1.4, zorder=20)
-            bottom = _ground(ax, lo, hi)
+            bottom = _ground(ax, lo, hi, L.floor)
             _draw_held(ax, L)
             ax.set_xlim(lo[0], hi[0])
             ax.set_ylim(bottom, hi[1])

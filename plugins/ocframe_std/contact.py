@@ -99,7 +99,8 @@ def build_contact(ctx, opts):
         if 0 in axes:
             tangentials.append(F[0])
         gen = [g + e for g, e in zip(gen, ctx.generalized_force(name, F, "points"))]
-        forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"]})
+        forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"],
+                       **({"ground": opts["height"]} if hold in ("ground", "normal") else {})})
     given = [h for h in held if h[1] is not None]  # held at a value: its position
     free = [h for h in held if h[1] is None]  # held where it starts: its velocity
     cons = []

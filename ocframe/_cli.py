@@ -138,7 +138,9 @@ def cmd_plot(args):
 def cmd_sweep(args):
     from ._sweep import run_sweep
 
-    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers)
+    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers,
+                     scheduler=args.scheduler, tries=args.tries, time_limit=args.time_limit,
+                     connect_timeout=args.connect_timeout)
 
 
 def main(argv=None):
@@ -158,7 +160,18 @@ def main(argv=None):
     s = sub.add_parser("sweep", help="solve a grid of parameter values")
     s.add_argument("sweep")
     s.add_argument("--out")
-    s.add_argument("--workers", type=int, default=None)
+    s.add_argument("--workers", type=int, default=None,
+                   help="local processes (the pool, or the LocalCluster of --scheduler local); default: one per core")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the starts on the Dask scheduler at ADDRESS (tcp://host:8786), or 'local' for a "
+                        "LocalCluster on this machine; default: a local process pool")
+    s.add_argument("--tries", type=int, default=3,
+                   help="with --scheduler local: solves of one start on workers that die before it is recorded "
+                        "as failed (a running scheduler keeps its own allowed-failures)")
+    s.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop a start after this long and record it as failed (overrides [starts] time_limit)")
+    s.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to try reaching --scheduler ADDRESS")
     s.set_defaults(fn=cmd_sweep)
     s = sub.add_parser("plot", help="figures of a saved solution")
     s.add_argument("dir")

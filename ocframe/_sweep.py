@@ -13,16 +13,22 @@ A sweep file (see docs/sweeps.md)::
     [starts]
     count = 2                        # cold starts per point: 0 = the problem's guess, k >= 1 = its
     sd_deg = 10.0                    # initial posture perturbed by N(0, sd_deg^2), seed k
+    time_limit = 600                 # optional: seconds per start, then it is stopped (failed)
+    [optima]                         # optional: when two starts reached the same local optimum
+    J_rtol = 1e-4                    # (ocframe.optima)
+    q_tol_deg = 1.0
     [set]                            # fixed overrides for every point
     mode = "dense"
 
 Layout of DIR: one directory per point, ``N=20_alpha=0.01/``, holding ``start-<k>/`` per start
 (solution.json + trajectory.csv, ``extra["guess"]`` says which guess) and a copy of the best start
 (success first, then the lowest J) as its own solution.json + trajectory.csv, so
-``Solution.load(DIR/point)`` works; ``table.md`` and ``table.csv`` summarize every point.
+``Solution.load(DIR/point)`` works; ``table.md`` and ``table.csv`` summarize every point, with
+the number of distinct local optima the starts reached.
 
-Scheduling: every start is a task for a pool of local processes (``spawn``; one per core by
-default). Cold starts are independent; a continuation start waits for the previous point of its
+Scheduling: every start is a task (ocframe._executors) for a pool of local processes (``spawn``;
+one per core by default) or a Dask cluster; the task carries its problem files and returns the
+solution's, and only this process writes DIR. Cold starts are independent; a continuation start waits for the previous point of its
 chain (same values of the other parameters) to finish all its starts. A point or a start whose
 solution.json exists is not solved again, so an interrupted sweep resumes where it stopped.
 """
@@ -35,16 +41,15 @@ import json
 import math
 import os
 import shutil
-import signal
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._errors import OcframeError
 from ._problem import read_toml
+from .optima import Tolerances
 
-_KEYS = {"problem", "name", "description", "grid", "continuation", "starts", "set"}
+_KEYS = {"problem", "name", "description", "grid", "continuation", "starts", "set", "optima"}
 
 #: Ipopt's ApplicationReturnStatus codes, for the table.
 IPOPT_STATUS = {
@@ -69,6 +74,8 @@ class Sweep:
     starts: int = 1
     sd_deg: float = 10.0
     fixed: dict = field(default_factory=dict)
+    time_limit: float | None = None  # seconds per start; None: no limit
+    optima: Tolerances = field(default_factory=Tolerances)
 
 
 def load_sweep(path) -> Sweep:
@@ -101,15 +108,26 @@ def load_sweep(path) -> Sweep:
         raise OcframeError(f"{where}: [continuation] parameter = {cparam!r}: not a [grid] parameter "
                            f"({', '.join(grid)})")
     st = data.get("starts", {})
-    unknown = sorted(set(st) - {"count", "sd_deg"}) if isinstance(st, dict) else ["(not a table)"]
+    unknown = sorted(set(st) - {"count", "sd_deg", "time_limit"}) if isinstance(st, dict) else ["(not a table)"]
     if unknown:
-        raise OcframeError(f"{where}: [starts]: unknown key {unknown[0]!r}; the keys are count, sd_deg")
+        raise OcframeError(f"{where}: [starts]: unknown key {unknown[0]!r}; the keys are count, sd_deg, time_limit")
     count = st.get("count", 1)
     if not isinstance(count, int) or isinstance(count, bool) or count < 1:
         raise OcframeError(f"{where}: [starts] count: expected an integer >= 1, given {count!r}")
     sd = st.get("sd_deg", 10.0)
     if not isinstance(sd, (int, float)) or isinstance(sd, bool) or sd < 0:
         raise OcframeError(f"{where}: [starts] sd_deg: expected a number >= 0, given {sd!r}")
+    limit = st.get("time_limit")
+    if limit is not None and not _positive(limit):
+        raise OcframeError(f"{where}: [starts] time_limit: expected seconds > 0 per start, given {limit!r}")
+    opt = data.get("optima", {})
+    unknown = sorted(set(opt) - {"J_rtol", "q_tol_deg"}) if isinstance(opt, dict) else ["(not a table)"]
+    if unknown:
+        raise OcframeError(f"{where}: [optima]: unknown key {unknown[0]!r}; the keys are J_rtol, q_tol_deg")
+    for key in ("J_rtol", "q_tol_deg"):
+        if key in opt and not _positive(opt[key]):
+            raise OcframeError(f"{where}: [optima] {key}: expected a number > 0, given {opt[key]!r}")
+    tol = Tolerances(**{k: float(v) for k, v in opt.items()})
     fixed = data.get("set", {})
     if not isinstance(fixed, dict):
         raise OcframeError(f"{where}: [set]: expected a table of parameter values")
@@ -117,7 +135,12 @@ def load_sweep(path) -> Sweep:
     if both:
         raise OcframeError(f"{where}: {both[0]!r} is in both [grid] and [set]; keep one")
     name = data.get("name", path.stem)
-    return Sweep(path, problem, str(name), dict(grid), cparam, count, float(sd), dict(fixed))
+    return Sweep(path, problem, str(name), dict(grid), cparam, count, float(sd), dict(fixed),
+                 float(limit) if limit is not None else None, tol)
+
+
+def _positive(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
 
 
 def _value_text(v) -> str:
@@ -168,14 +191,7 @@ def sweep_points(sweep: Sweep, out: Path) -> tuple[list[Point], list[list[int]]]
     return points, chain_list
 
 
-# ---------------------------------------------------------------------------------- the worker
-def _worker_init():
-    # Idle workers ignore Ctrl-C (the parent handles it); a running task re-enables it (see _run_start).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
+# ---------------------------------------------------------------------------------- starts
 def perturbed_guess(problem, k: int, sd_deg: float) -> dict:
     """Start k >= 1: the problem's [guess] with its initial posture perturbed per joint by
     N(0, sd_deg^2) degrees, numpy seed k (the same perturbation at every point of a sweep)."""
@@ -211,47 +227,6 @@ def _kind_from_guess(text: str) -> str:
             "perturbed" if text.startswith("perturbed") else "own")
 
 
-def _run_start(task: dict) -> dict:
-    """Solve one start of one point; save it to task['dir'] (atomically: a temporary directory,
-    renamed). Never raises: an exception becomes a summary with 'error'."""
-    old = signal.signal(signal.SIGINT, signal.default_int_handler)
-    k, kind, out = task["start"], task["kind"], Path(task["dir"])
-    base = {"start": k, "kind": kind, "guess": "", "success": False, "status": None, "status_msg": "",
-            "J": None, "iterations": None, "wall_time_s": None, "dir": None, "error": None}
-    try:
-        from ._problem import load_problem
-        from ._solve import Solution, solve
-
-        problem = load_problem(task["problem"], task["overrides"])
-        if kind == "continuation":
-            guess, text = Solution.load(task["from"]), f"continuation from {task['from']}"
-        elif kind == "perturbed":
-            guess = perturbed_guess(problem, k, task["sd_deg"])
-            text = f"perturbed initial posture (seed {k}, sd {task['sd_deg']:g} deg)"
-        else:
-            guess, text = None, "problem guess"
-        base["guess"] = text
-        sol = solve(problem, guess=guess)
-        if sol.status == 5 or sol.message == "interrupted by the user":
-            return {**base, "error": "interrupted", "interrupted": True}
-        sol.extra["guess"] = text
-        sol.extra["sweep_start_kind"] = kind
-        tmp = out.with_name(out.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        sol.save(tmp)
-        shutil.rmtree(out, ignore_errors=True)
-        os.replace(tmp, out)
-        return {**base, "success": bool(sol.success), "status": sol.status, "status_msg": sol.status_msg,
-                "J": sol.costs.get("J", sol.objective), "iterations": sol.iterations,
-                "wall_time_s": sol.wall_time_s, "dir": str(out)}
-    except KeyboardInterrupt:
-        return {**base, "error": "interrupted", "interrupted": True}
-    except Exception as exc:  # noqa: BLE001 -- a failed start is data
-        return {**base, "error": f"{type(exc).__name__}: {exc}"}
-    finally:
-        signal.signal(signal.SIGINT, old)
-
-
 # ---------------------------------------------------------------------------------- the parent
 class _State:
     def __init__(self, point: Point, count: int):
@@ -264,12 +239,18 @@ class _State:
         self.record: dict | None = None    # the point's solution.json (or an error record)
 
 
-def _finish_point(st: _State, count: int):
-    """Pick the best start, copy it as the point's own solution, return the point record."""
+def _finish_point(st: _State, tol: Tolerances):
+    """Pick the best start, copy it as the point's own solution, return the point record; the
+    record's sweep.optima groups the starts into distinct local optima (ocframe.optima)."""
+    from ._solve import Solution
+    from .optima import group
+
     p = st.point
     starts = [st.summaries[k] for k in sorted(st.summaries)]
     saved = [s for s in starts if s["dir"]]
     info = {"point": p.name, "grid": p.values, "starts": starts}
+    if saved:
+        info["optima"] = group(starts, Solution.load, tol)
     if not saved:
         errors = "; ".join(sorted({s["error"] or "?" for s in starts}))
         p.dir.mkdir(parents=True, exist_ok=True)
@@ -298,29 +279,47 @@ def _num(v, default=math.nan):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else default
 
 
-def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
-    """Run a sweep file; 0 when every point is Ipopt-optimal (status 0), else 1."""
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    import multiprocessing
+def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=None, tries=3,
+              time_limit=None, connect_timeout=10.0, live=None) -> int:
+    """Run a sweep file; 0 when every point is Ipopt-optimal (status 0), else 1.
 
+    ``scheduler``: None for a local process pool of ``workers``, "local" for a Dask LocalCluster
+    of ``workers`` processes, or the address of a running Dask scheduler. ``tries`` bounds the
+    workers that may die under one start (LocalCluster; a running scheduler has its own setting).
+    ``time_limit`` (s per start) overrides the sweep file's. ``live``: draw the progress bar
+    (default: when ``stream`` is a terminal)."""
+    from ._executors import dask_executor, failed_summary, problem_bundle, process_pool, write_start
     from ._problem import load_problem
+    from ._progress import Counts, Display
 
     stream = stream or sys.stdout
     sweep = load_sweep(sweep_path)
+    for name, value, ok in (("--tries", tries, isinstance(tries, int) and tries >= 1),
+                            ("--time-limit", time_limit, time_limit is None or _positive(time_limit)),
+                            ("--connect-timeout", connect_timeout, _positive(connect_timeout)),
+                            ("--workers", workers, workers is None or (isinstance(workers, int) and workers >= 1))):
+        if not ok:
+            raise OcframeError(f"{name} {value!r}: expected a number > 0" + (" (an integer)" if name in
+                               ("--tries", "--workers") else ""))
+    limit = time_limit if time_limit is not None else sweep.time_limit
     out = Path(out_dir) if out_dir is not None else Path("results") / sweep.name
     out.mkdir(parents=True, exist_ok=True)
     points, chains = sweep_points(sweep, out)
-    report_keys = []
+    report_keys, bundles, model_paths = [], {}, {}
     for p in points:  # bad parameter names and values fail here, before any process starts
         prob = load_problem(sweep.problem, p.overrides)
         report_keys += [k for k in prob.report if k not in report_keys]
+        model_paths[p.index] = str(prob.model_path)
     count = sweep.starts
-    t_start = time.perf_counter()
-
-    def say(text):
-        print(text, file=stream, flush=True)
 
     states = [_State(p, count) for p in points]
+    counts = Counts(len(points), count * len(points) + sum(p.pred is not None for p in points))
+    display = None
+    lines: list[str] = []  # before the display exists
+
+    def say(text):
+        (display.say if display is not None else lines.append)(text)
+
     queue: list = []
     seq = itertools.count()
 
@@ -333,10 +332,17 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
         if (d / "solution.json").exists():
             st.summaries[k] = _summary_from_json(json.loads((d / "solution.json").read_text()), k, d)
             st.pending.discard(k)
+            counts.starts_done += 1
+            counts.resumed += 1
+            counts.failed += not st.summaries[k]["success"]
             return
-        task = {"problem": str(sweep.problem), "overrides": p.overrides, "start": k, "kind": kind,
-                "dir": str(d), "sd_deg": sweep.sd_deg, "from": str(guess_from) if guess_from else None,
-                "point": p.index}
+        if p.index not in bundles:  # the problem travels with the task: no shared file system
+            bundles[p.index] = problem_bundle(sweep.problem, p.overrides)
+        task = {"bundle": bundles[p.index], "overrides": p.overrides, "start": k, "kind": kind,
+                "sd_deg": sweep.sd_deg, "from": str(guess_from) if guess_from else None,
+                "from_files": ({f: (Path(guess_from) / f).read_bytes() for f in ("solution.json", "trajectory.csv")}
+                               if guess_from else None),
+                "point": p.index, "time_limit": limit}
         # continuation starts first (the chain is the critical path), then along the chains
         prio = (0 if kind == "continuation" else 1, p.pos, p.chain, k)
         heapq.heappush(queue, (prio, next(seq), task))
@@ -351,15 +357,18 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
         if st.point.dir.joinpath("solution.json").exists():
             nxt.pending.add(count)
             add_start(nxt, count, "continuation", st.point.dir)
+        else:
+            counts.starts -= 1  # no previous solution: no continuation start
         maybe_finish(nxt)
 
     def maybe_finish(st):
         if st.done or st.pending or not st.cont_resolved:
             return
-        st.record = _finish_point(st, count)
+        st.record = _finish_point(st, sweep.optima)
         st.done = True
-        n_done = sum(s.done for s in states)
-        say(f"[{n_done}/{len(states)}] {_point_line(st)}")
+        counts.points_done += 1
+        say(f"[{counts.points_done}/{len(states)}] {_point_line(st)}"
+            + ("" if display is not None and display.live else f" | {counts.text()}"))
         write_tables()
         resolve_successor(st)
 
@@ -373,9 +382,14 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
             st.record = json.loads(sol.read_text())
             st.done = st.skipped = True
             st.pending.clear()
+            n = count + (st.point.pred is not None)
+            counts.points_done += 1
+            counts.starts_done += n
+            counts.resumed += n
     n_skipped = sum(st.skipped for st in states)
     say(f"sweep {sweep.name}: {len(points)} points in {len(chains)} chain(s), {count} start(s) per point"
         + (f", continuation along {sweep.continuation}" if sweep.continuation else "")
+        + (f", time limit {limit:g} s per start" if limit is not None else "")
         + f" -> {out}/" + (f"; {n_skipped} already solved (skipped)" if n_skipped else ""))
     for st in states:
         if st.skipped:
@@ -385,6 +399,10 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
         if not st.done:
             for k in range(count):
                 add_start(st, k, "own" if k == 0 else "perturbed")
+
+    display = Display(stream, counts, live)
+    for line in lines:
+        display.say(line)
     for chain in chains:
         for i in chain:
             st = states[i]
@@ -392,47 +410,68 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None) -> int:
                 resolve_successor(st)
             else:
                 maybe_finish(st)
-
-    n_workers = max(1, min(workers or os.cpu_count() or 1, len(queue) or 1))
+    executor = None
     if queue:
-        ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
-        running = {}
         try:
-            while queue or running:
-                while queue and len(running) < n_workers:
-                    _, _, task = heapq.heappop(queue)
-                    running[pool.submit(_run_start, task)] = task
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = running.pop(fut)
-                    try:
-                        s = fut.result()
-                    except Exception as exc:  # noqa: BLE001 -- e.g. a worker process died
-                        s = {"start": task["start"], "kind": task["kind"], "guess": "", "success": False,
-                             "status": None, "status_msg": "", "J": None, "iterations": None,
-                             "wall_time_s": None, "dir": None, "error": f"{type(exc).__name__}: {exc}"}
-                    if s.get("interrupted"):
-                        raise KeyboardInterrupt
-                    st = states[task["point"]]
-                    st.summaries[task["start"]] = s
-                    st.pending.discard(task["start"])
-                    say(f"    {st.point.name} start-{s['start']} ({s['kind']}): "
-                        + (f"error {s['error']}" if s["error"] else
-                           f"{IPOPT_STATUS.get(s['status'], s['status'])}, J = {_fmt(s['J'])}, "
-                           f"{s['iterations']} it, {_fmt(s['wall_time_s'], 3)} s"))
-                    maybe_finish(st)
-        except KeyboardInterrupt:
-            say("interrupted: waiting for the running solves to stop; finished starts are kept "
-                "and the sweep resumes from them")
-            pool.shutdown(wait=True, cancel_futures=True)
-            write_tables()
+            executor = (process_pool(max(1, min(workers or os.cpu_count() or 1, len(queue))))
+                        if scheduler is None else dask_executor(scheduler, workers, tries, connect_timeout))
+        except BaseException:
+            display.close()
             raise
-        pool.shutdown(wait=True)
+        say(f"running on a {executor.kind}")
+        for note in executor.notes:
+            say(f"  {note}")
+
+    running = {}
+    try:
+        while queue or running:
+            while queue and len(running) < executor.capacity():
+                _, _, task = heapq.heappop(queue)
+                label = f"{points[task['point']].name}-start-{task['start']}"
+                running[executor.submit(task, label)] = task
+            counts.running = len(running)
+            display.update()
+            for fut in executor.wait(running, 1.0):
+                task = running.pop(fut)
+                try:
+                    s = executor.result(fut)
+                except Exception as exc:  # noqa: BLE001 -- e.g. its workers died too often
+                    s = failed_summary(task, exc)
+                if s.get("interrupted"):
+                    raise KeyboardInterrupt
+                st = states[task["point"]]
+                files = s.pop("files", None)
+                if files:  # only the client writes DIR
+                    d = start_dir(st.point, task["start"])
+                    write_start(d, files, model_paths[st.point.index])
+                    s["dir"] = str(d)
+                st.summaries[task["start"]] = s
+                st.pending.discard(task["start"])
+                counts.starts_done += 1
+                counts.failed += not s["success"]
+                counts.running = len(running)
+                say(f"    {st.point.name} start-{s['start']} ({s['kind']}): "
+                    + (f"error {s['error']}" if s["error"] else
+                       f"{IPOPT_STATUS.get(s['status'], s['status'])}, J = {_fmt(s['J'])}, "
+                       f"{s['iterations']} it, {_fmt(s['wall_time_s'], 3)} s"))
+                maybe_finish(st)
+                display.update()
+    except KeyboardInterrupt:
+        display.close()
+        print("interrupted: stopping the running solves; finished starts are kept and the same command "
+              "resumes from them", file=stream, flush=True)
+        if executor is not None:
+            executor.close(True)
+        write_tables()
+        raise
+    finally:
+        display.close()
+    if executor is not None:
+        executor.close(False)
     write_tables()
     ok = sum(1 for st in states if st.record and st.record.get("status_code") == 0)
-    say(f"sweep {sweep.name}: {ok}/{len(states)} points optimal, {time.perf_counter() - t_start:.1f} s; "
-        f"{out / 'table.md'}")
+    print(f"sweep {sweep.name}: {ok}/{len(states)} points optimal, {counts.elapsed():.1f} s; "
+          f"{out / 'table.md'}", file=stream, flush=True)
     return 0 if ok == len(states) else 1
 
 
@@ -484,8 +523,11 @@ def _point_line(st: _State) -> str:
     starts = info.get("starts", [])
     total = sum(_num(s.get("wall_time_s"), 0.0) for s in starts)
     best = info.get("best_start")
+    opt = info.get("optima")
     return (f"{st.point.name}: {_status_text(rec)}, J = {_fmt(rec.get('J'))}, "
-            f"best start {best} of {len(starts)}, {_fmt(total, 3)} s")
+            f"best start {best} of {len(starts)}, {_fmt(total, 3)} s"
+            + (f", {len(opt)} distinct optim{'a' if len(opt) > 1 else 'um'} (the best reached by "
+               f"{opt[0]['count']} of {len(starts)})" if opt and len(starts) > 1 else ""))
 
 
 def _row(st: _State, sweep: Sweep, cost_keys, report_keys, families) -> dict:
@@ -512,7 +554,27 @@ def _row(st: _State, sweep: Sweep, cost_keys, report_keys, families) -> dict:
         row["best"] = f"{best} ({kind})" if kind else str(best)
     else:
         row["best"] = None
+    opt = info.get("optima")
+    row["optima"] = len(opt) if opt is not None else None
+    row["at_best"] = f"{opt[0]['count']}/{len(starts)}" if opt else None
     return row
+
+
+def _optima_section(states, sweep: Sweep) -> list[str]:
+    from .optima import describe
+
+    items = []
+    for st in states:
+        info = (st.record or {}).get("sweep", {})
+        if info.get("optima") is not None and len(info.get("starts", [])) > 1:
+            items.append(f"- `{st.point.name}`: {describe(info['optima'], len(info['starts']))}")
+    if not items:
+        return []
+    tol = sweep.optima
+    return ["", "## Local optima", "",
+            f"Starts reached the same optimum when their J agree to {tol.J_rtol:g} relative and their motions "
+            f"to {tol.q_tol_deg:g} deg (the largest per-joint RMS difference over t/T; see ocframe.optima), "
+            "best first:", ""] + items
 
 
 def write_table(out: Path, sweep: Sweep, states, report_keys=()):
@@ -539,7 +601,8 @@ def write_table(out: Path, sweep: Sweep, states, report_keys=()):
              + (f", continuation along `{sweep.continuation}`" if sweep.continuation else "")
              + f", {sweep.starts} cold start(s) per point"
              + (f", fixed {', '.join(f'{k} = {v!r}' for k, v in sweep.fixed.items())}" if sweep.fixed else "")
-             + ". `viol` columns: the largest violation of each path-constraint family on 50 "
+             + ". `optima`: the distinct local optima the converged starts reached, `at_best`: the starts "
+               "that reached the best one (see Local optima below). `viol` columns: the largest violation of each path-constraint family on 50 "
                "points per subinterval, the constraint's value in its unit and when (\"held\": within "
                "1e-6 relative; table.csv gives the relative figures); `wall_s`: the best start's Ipopt "
                "time, `total_s`: all starts.",
@@ -548,5 +611,6 @@ def write_table(out: Path, sweep: Sweep, states, report_keys=()):
              "|" + "|".join("---" for h in header) + "|"]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r[h]) for h in header) + " |")
+    lines += _optima_section(states, sweep)
     (out / "table.md.tmp").write_text("\n".join(lines) + "\n")
     os.replace(out / "table.md.tmp", out / "table.md")

@@ -16,6 +16,10 @@ A skill that goes below y = 0 (a swing under the bar) is drawn without the floor
 ``fixed`` by a contact (the bar) are marked.
 - ``stick.gif``: the stick figure animated (``gif=True``, needs the model).
 
+``plot_optima(point_dir)`` (``optima.png``, also drawn by ``plot_solution`` on a sweep point with
+several starts, and for every such point of a sweep directory): J of every start, coloured by the
+distinct local optimum it reached, above the stick figures of the best few optima side by side.
+
 ``plot_comparison(dirs, out_png)`` overlays the torques (or sets the stick diagrams side by side) of
 several solutions, labelled by alpha.
 
@@ -45,7 +49,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from ._errors import OcframeError  # noqa: E402
 from ._solve import Solution  # noqa: E402
 
-__all__ = ["plot_solution", "plot_comparison", "stick_segments"]
+__all__ = ["plot_solution", "plot_comparison", "plot_optima", "stick_segments"]
 
 #: Colours of the three groups of links: trunk and arms, lower leg (``_l``), upper leg (``_u``).
 GROUP_COLORS = {"body": "#222222", "lower": "#c0392b", "upper": "#1f5fa8"}
@@ -458,8 +462,10 @@ def plot_solution(directory, gif=True, *, model=None, torque_limits=None) -> lis
     no stick diagram and no GIF, without limits no bound lines.
     """
     directory = Path(directory)
+    if not (directory / "solution.json").exists() and (directory / "table.csv").exists():
+        return plot_sweep_optima(directory)  # a sweep's DIR: the map of optima of each point
     L = _Loaded(directory, model=model, torque_limits=torque_limits)
-    out = []
+    out = [plot_optima(directory)] if len(L.sol.extra.get("sweep", {}).get("starts", [])) > 1 else []
     if L.model is not None:
         out.append(plot_stick(L, directory / "stick.png"))
     out.append(plot_torques(L, directory / "torques.png"))
@@ -568,3 +574,73 @@ def plot_comparison(dirs, out_png, kind="torques", *, model=None, torque_limits=
         fig.tight_layout()
         return _save(fig, out_png)
     raise ValueError(f"plot_comparison: kind must be 'torques' or 'stick', given {kind!r}")
+
+
+# ------------------------------------------------------------------------------------ sweep optima
+def plot_sweep_optima(sweep_dir) -> list[Path]:
+    """optima.png in every point of a sweep directory that has several starts."""
+    out = []
+    for point in sorted(Path(sweep_dir).iterdir()):
+        sol = point / "solution.json"
+        if sol.exists() and len(json.loads(sol.read_text()).get("sweep", {}).get("starts", [])) > 1:
+            out.append(plot_optima(point))
+    if not out:
+        raise OcframeError(f"{sweep_dir}: no point with several starts to draw (a sweep directory's points "
+                           "are its subdirectories with a solution.json)")
+    return out
+
+
+def plot_optima(point_dir, out_png=None, best=3) -> Path:
+    """J across the starts of a sweep point, coloured by local optimum (ocframe.optima), and the
+    stick figures (t = 0 pale to T dark) of the ``best`` lowest distinct optima side by side."""
+    point_dir = Path(point_dir)
+    info = json.loads((point_dir / "solution.json").read_text()).get("sweep", {})
+    starts, optima = info.get("starts", []), info.get("optima") or []
+    group_of = {k: i for i, g in enumerate(optima) for k in g["starts"]}
+    drawn = [L for L in (_Loaded(point_dir / f"start-{g['best_start']}") for g in optima[:best]) if L.model is not None]
+    n = max(1, len(drawn))
+    fig = _new_figure(max(7.0, 3.6 * n), 7.2)
+    grid = fig.add_gridspec(2, n, height_ratios=(1.0, 1.7))
+    ax = fig.add_subplot(grid[0, :])
+    for s in starts:
+        k, J, i = s["start"], s.get("J"), group_of.get(s["start"])
+        if i is not None:
+            color = COMPARE_COLORS[i] if i < best else "#999999"
+            ax.plot(k, J, "o", ms=7, color=color, zorder=3)
+        elif _finite(J):
+            ax.plot(k, J, "x", ms=7, color="#555555", zorder=3)  # no optimum: Ipopt's last iterate
+        else:
+            ax.axvline(k, color="#dddddd", lw=4, zorder=0)  # no J at all (error, time limit)
+    handles = [Line2D([], [], ls="", marker="o", color=COMPARE_COLORS[i] if i < best else "#999999",
+                      label=f"optimum {i + 1}: J = {_g(g['J'])}, {g['count']} start{'s' if g['count'] > 1 else ''}")
+               for i, g in enumerate(optima) if i < best or i == best]
+    if len(optima) > best:
+        handles[-1].set_label(f"{len(optima) - best} other optima")
+    if any(s["start"] not in group_of for s in starts):
+        handles.append(Line2D([], [], ls="", marker="x", color="#555555", label="not converged (last iterate)"))
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax.set_xlabel("start")
+    ax.set_ylabel("J")
+    ax.set_xticks([s["start"] for s in starts])
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.set_title(f"{info.get('point', point_dir.name)}: {len(optima)} distinct local optima "
+                 f"from {len(starts)} starts", fontsize=10)
+    if drawn:
+        segss = [stick_segments(L.model, L.traj["q"]) for L in drawn]
+        ext = [_extent(sg) for sg in segss]
+        lo, hi = np.min([e[0] for e in ext], 0), np.max([e[1] for e in ext], 0)
+        for j, (L, segs) in enumerate(zip(drawn, segss)):
+            a = fig.add_subplot(grid[1, j])
+            _, idx = _instants(L.t, 11)
+            for m, k in enumerate(idx):
+                _draw_pose(a, segs, k, L.model.root_link, s=m / 10, lw=1.4, zorder=3 + m, joints=False)
+            a.set_ylim(_ground(a, lo, hi), hi[1])
+            a.set_xlim(lo[0], hi[0])
+            a.set_aspect("equal")
+            a.set_xlabel("x (m)")
+            i = optima.index(next(g for g in optima if g["best_start"] == int(L.directory.name.split("-")[1])))
+            a.set_title(f"optimum {i + 1}: J = {_g(optima[i]['J'])}\n(start {optima[i]['best_start']}, "
+                        f"{optima[i]['count']} of {len(starts)})", fontsize=9, color=COMPARE_COLORS[i])
+        fig.axes[1].set_ylabel("y (m)")
+    fig.tight_layout()
+    return _save(fig, out_png or point_dir / "optima.png")

@@ -55,8 +55,9 @@ class Display:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
             console = Console(file=stream, highlight=False)
-            self._bar = Progress(TextColumn("starts"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("{task.fields[detail]}"), TextColumn("elapsed"), TimeElapsedColumn(),
+            # short texts and a bar that takes what is left: the line fits 80 columns
+            self._bar = Progress(TextColumn("starts"), BarColumn(bar_width=None), MofNCompleteColumn(),
+                                 TextColumn("{task.fields[detail]}"), TimeElapsedColumn(),
                                  TextColumn("{task.fields[left]}"), console=console,
                                  refresh_per_second=4, transient=False)
             # time left from this run's own rate (rich's estimate would count resumed starts as fast ones)
@@ -66,11 +67,11 @@ class Display:
 
     def _detail(self) -> str:
         c = self.counts
-        return f"points {c.points_done}/{c.points}, {c.running} running, {c.failed} failed"
+        return f"· points {c.points_done}/{c.points} · {c.running} running · {c.failed} failed · elapsed"
 
     def _left(self) -> str:
         left = self.counts.left()
-        return f"~{_clock(left)} left" if left is not None else "left: -"
+        return f"~{_clock(left)} left" if left is not None else ""
 
     def say(self, line: str):
         if self._bar is not None:

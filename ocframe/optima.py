@@ -56,7 +56,8 @@ def same_J(ja: float, jb: float, rtol: float) -> bool:
 
 def group(starts: list[dict], load, tol: Tolerances = Tolerances()) -> list[dict]:
     """The distinct optima among ``starts`` (sweep start summaries: start, success, J, dir), as
-    dicts {J, best_start, starts, count, max_distance_deg}, best first. ``load(dir)`` gives a
+    dicts {J, best_start, starts, count, max_distance_deg (within the group), distance_to_best_deg},
+    best first. ``load(dir)`` gives a
     Solution; only successful starts with a finite J and a saved directory count."""
     ok = [s for s in starts if s.get("success") and s.get("dir") and isinstance(s.get("J"), (int, float))
           and math.isfinite(s["J"])]
@@ -74,6 +75,9 @@ def group(starts: list[dict], load, tol: Tolerances = Tolerances()) -> list[dict
         else:
             groups.append({"J": s["J"], "best_start": s["start"], "starts": [s["start"]],
                            "max_distance_deg": 0.0, "_motion": m})
+    for g in groups:
+        # how far each optimum's motion is from the best one's: what makes it another optimum
+        g["distance_to_best_deg"] = distance(groups[0]["_motion"], g["_motion"])
     for g in groups:
         g.pop("_motion")
         g["starts"].sort()

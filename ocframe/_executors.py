@@ -243,9 +243,28 @@ def local_cluster(workers: int, tries: int):
 
     with dask.config.set({"distributed.scheduler.allowed-failures": tries - 1,
                           # one start per single-thread worker: ours is the queue, in our order
-                          "distributed.scheduler.worker-saturation": 1.0}):
+                          "distributed.scheduler.worker-saturation": 1.0,
+                          # the workers' own log (unresponsive loops on a busy machine, tasks cancelled
+                          # by Ctrl-C) would interleave with the sweep's lines; errors still show
+                          "distributed.nanny.pre-spawn-environ.DASK_LOGGING__DISTRIBUTED": "error"}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address="localhost:8787", host="127.0.0.1")
+
+
+def _ignore_ctrl_c(client):
+    """A LocalCluster's workers share the terminal's process group: Ctrl-C would reach them and
+    each would die in a traceback. They ignore it (the client stops them); a worker the nanny
+    restarts gets the plugin again from the scheduler."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreCtrlC(WorkerPlugin):
+        name = "ocframe-ignore-ctrl-c"
+
+        def setup(self, worker):
+            if _main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    client.register_plugin(IgnoreCtrlC())
 
 
 def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeout: float) -> Executor:
@@ -274,10 +293,12 @@ def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeo
             "(tcp://HOST:8786) and the firewall, raise --connect-timeout, or use --scheduler local") from None
     notes = []
     if cluster is not None:
+        _ignore_ctrl_c(client)
         notes.append(f"Dask LocalCluster: {len(cluster.workers)} worker process(es), scheduler {address}")
     else:
         n = sum(client.nthreads().values())
-        notes.append(f"Dask scheduler {address}: {len(client.nthreads())} worker(s), {n} thread(s)")
+        notes.append(f"Dask scheduler {address}: {len(client.nthreads())} worker(s), {n} thread(s)"
+                     + ("; --workers does not apply (the cluster's workers solve)" if workers else ""))
     try:
         # without bokeh the scheduler still answers at the address, with a page asking for bokeh
         served = ("dashboard" in client.scheduler_info().get("services", {}) and client.run_on_scheduler(
@@ -323,5 +344,15 @@ def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeo
             if cluster is not None:
                 cluster.close()
 
+    def result(fut):
+        try:
+            return fut.result()
+        except cf.CancelledError:
+            # the scheduler went away: every later start would fail the same way, so stop (resumable)
+            if client.status != "running":
+                raise OcframeError(f"--scheduler {scheduler}: lost the Dask scheduler at {address}; the starts "
+                                   "that came back are kept, run the same command again to resume") from None
+            raise RuntimeError("the task was cancelled on the cluster") from None
+
     return Executor("Dask " + ("LocalCluster" if cluster is not None else address), submit, wait,
-                    lambda f: f.result(), capacity, close, notes)
+                    result, capacity, close, notes)

@@ -71,7 +71,7 @@ class Display:
 
     def _left(self) -> str:
         left = self.counts.left()
-        return f"~{_clock(left)} left" if left is not None else ""
+        return f"~{_clock(left)} left" if left is not None and self.counts.starts_done < self.counts.starts else ""
 
     def say(self, line: str):
         if self._bar is not None:

@@ -399,6 +399,9 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
         if not st.done:
             for k in range(count):
                 add_start(st, k, "own" if k == 0 else "perturbed")
+    found = sum(len(st.summaries) for st in states if not st.done)
+    if found:
+        say(f"  {found} start(s) of unfinished points already solved (kept, not solved again)")
 
     display = Display(stream, counts, live)
     for line in lines:
@@ -435,6 +438,8 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
                 task = running.pop(fut)
                 try:
                     s = executor.result(fut)
+                except OcframeError:  # the cluster itself is gone: stop, resumable
+                    raise
                 except Exception as exc:  # noqa: BLE001 -- e.g. its workers died too often
                     s = failed_summary(task, exc)
                 if s.get("interrupted"):
@@ -462,6 +467,11 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
               "resumes from them", file=stream, flush=True)
         if executor is not None:
             executor.close(True)
+        write_tables()
+        raise
+    except OcframeError:
+        display.close()
+        executor.close(True)
         write_tables()
         raise
     finally:

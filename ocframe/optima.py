@@ -13,7 +13,9 @@ turn moves a point 1 m from the joint by 1.7 cm).
 
 Grouping is greedy and deterministic: the starts in increasing J (ties: lower start first); each
 joins the first group whose leader (its lowest-J start) is the same optimum by both tests, else it
-leads a new group. Groups come in increasing J, so group 1 is the best optimum found.
+leads a new group. Groups come in increasing J, so group 1 is the best optimum found. A group's
+``best_start`` follows the sweep's rule for a point's best start (J equal to 1e-9 relative is a
+tie, won by the lower start), so group 1's is the point's best start.
 """
 from __future__ import annotations
 
@@ -78,10 +80,14 @@ def group(starts: list[dict], load, tol: Tolerances = Tolerances()) -> list[dict
     for g in groups:
         # how far each optimum's motion is from the best one's: what makes it another optimum
         g["distance_to_best_deg"] = distance(groups[0]["_motion"], g["_motion"])
+    J = {s["start"]: s["J"] for s in ok}
     for g in groups:
         g.pop("_motion")
         g["starts"].sort()
         g["count"] = len(g["starts"])
+        # the sweep's own rule for the best start: J within 1e-9 relative is a tie, won by the lower start
+        tie = 1e-9 * max(1.0, abs(g["J"]))
+        g["best_start"] = min(k for k in g["starts"] if J[k] <= g["J"] + tie)
     return groups
 
 

@@ -194,6 +194,7 @@ def test_start_that_keeps_killing_workers_is_failed(tmp_path, cluster, handstand
     assert run_sweep(_handstand_sweep(tmp_path), tmp_path / "out", workers=1, stream=open(os.devnull, "w")) == 0
 
 
+@pytest.mark.slow  # two LocalClusters started from scratch in subprocesses: ~40 s on 2 shared cores
 def test_killed_client_resumes_without_solving_again(tmp_path):
     """`ocframe sweep --scheduler local` killed (SIGKILL) after its first starts; the same command
     again solves only the starts that had not come back."""

@@ -121,12 +121,14 @@ def _sweep_in_thread(*args, **kwargs):
 
 
 # ------------------------------------------------------------------------------------ same results
-def test_dask_gives_the_process_pool_table(tmp_path, cluster, capsys):
+def test_dask_gives_the_process_pool_table(tmp_path, capsys):
+    """--scheduler local (a LocalCluster of 2 worker processes) against the process pool."""
     sweep = _di_sweep(tmp_path)
     assert run_sweep(sweep, tmp_path / "pool", workers=2) == 0
-    assert run_sweep(sweep, tmp_path / "dask", scheduler=cluster.scheduler_address) == 0
+    assert run_sweep(sweep, tmp_path / "dask", scheduler="local", workers=2, tries=2) == 0
     out = capsys.readouterr().out
-    assert "running on a Dask tcp://127.0.0.1" in out and "Dask dashboard: http://" in out
+    assert "running on a Dask LocalCluster\n  Dask LocalCluster: 2 worker process(es), scheduler tcp://127.0.0.1:" in out
+    assert "Dask dashboard: http://127.0.0.1:" in out
     assert "a start is tried at most 2 times on workers that die under it" in out
     pool, dask = _table(tmp_path / "pool"), _table(tmp_path / "dask")
     assert len(pool) == 4 and all(float(r["J"]) == pytest.approx(6.0, abs=1e-6) for r in pool)

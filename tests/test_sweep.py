@@ -41,6 +41,7 @@ def test_grid_table_and_resume(tmp_path, capsys):
         assert float(r["J"]) == pytest.approx(6.0, abs=1e-6)
         assert float(r["J_s"]) == pytest.approx(6.0, abs=1e-6)
         assert r["status"] == "Solve_Succeeded" and r["starts"] == "1" and r["best"] == "0 (own)"
+        assert r["optima"] == "1" and r["at_best"] == "1/1"
     assert "| N | scheme | J |" in (out / "table.md").read_text()
     point = out / "N=4_scheme=collocation"
     sol = Solution.load(point)
@@ -118,6 +119,17 @@ def test_sweep_file_errors(tmp_path):
     bad.write_text(f'problem = "{DOUBLE_INTEGRATOR}"\n[grid]\nN = [2]\n[set]\nN = 3\n')
     with pytest.raises(OcframeError, match="both"):
         load_sweep(bad)
+    for table, message in (("[starts]\ntime_limit = -5", r"\[starts\] time_limit: expected seconds > 0 per start, given -5"),
+                           ("[starts]\ntimeout = 5", r"\[starts\]: unknown key 'timeout'; the keys are count, sd_deg, time_limit"),
+                           ("[optima]\nJ_rtol = 0", r"\[optima\] J_rtol: expected a number > 0, given 0"),
+                           ("[optima]\nq_tol = 1", r"\[optima\]: unknown key 'q_tol'; the keys are J_rtol, q_tol_deg")):
+        bad.write_text(f'problem = "{DOUBLE_INTEGRATOR}"\n[grid]\nN = [2]\n{table}\n')
+        with pytest.raises(OcframeError, match=message):
+            load_sweep(bad)
+    bad.write_text(f'problem = "{DOUBLE_INTEGRATOR}"\n[grid]\nN = [2]\n[starts]\ntime_limit = 30\n'
+                   '[optima]\nJ_rtol = 1e-3\nq_tol_deg = 2\n')
+    sweep = load_sweep(bad)
+    assert (sweep.time_limit, sweep.optima.J_rtol, sweep.optima.q_tol_deg) == (30.0, 1e-3, 2.0)
 
 
 def test_chains_and_perturbed_guess(tmp_path):

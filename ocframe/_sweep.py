@@ -288,7 +288,7 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
     workers that may die under one start (LocalCluster; a running scheduler has its own setting).
     ``time_limit`` (s per start) overrides the sweep file's. ``live``: draw the progress bar
     (default: when ``stream`` is a terminal)."""
-    from ._executors import dask_executor, failed_summary, problem_bundle, process_pool, write_start
+    from ._executors import SOLUTION_FILES, dask_executor, failed_summary, problem_bundle, process_pool, write_start
     from ._problem import load_problem
     from ._progress import Counts, Display
 
@@ -340,8 +340,7 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
             bundles[p.index] = problem_bundle(sweep.problem, p.overrides)
         task = {"bundle": bundles[p.index], "overrides": p.overrides, "start": k, "kind": kind,
                 "sd_deg": sweep.sd_deg, "from": str(guess_from) if guess_from else None,
-                "from_files": ({f: (Path(guess_from) / f).read_bytes() for f in ("solution.json", "trajectory.csv")}
-                               if guess_from else None),
+                "from_files": {f: (Path(guess_from) / f).read_bytes() for f in SOLUTION_FILES} if guess_from else None,
                 "point": p.index, "time_limit": limit}
         # continuation starts first (the chain is the critical path), then along the chains
         prio = (0 if kind == "continuation" else 1, p.pos, p.chain, k)

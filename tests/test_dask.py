@@ -87,16 +87,17 @@ def handstand_pool(tmp_path_factory):
     return out
 
 
-def _kill_worker_under(address, wanted, times, killed, stop, delay=0.5):
+def _kill_worker_under(address, wanted, times, killed, stop, delay=0.5, alone=False):
     """Kill (SIGKILL) the worker process that runs a task whose key contains ``wanted``, once it
-    has run ``delay`` s, up to ``times`` times; the address of each killed worker goes to ``killed``."""
+    has run ``delay`` s, up to ``times`` times; the address of each killed worker goes to ``killed``.
+    ``alone``: only while that task is the worker's only one (no other start loses a try)."""
     from distributed import Client
 
     with Client(address, set_as_default=False, timeout="20s") as client:
         seen = {}
         while len(killed) < times and not stop.is_set():
             for addr, keys in client.processing().items():
-                if any(wanted in str(k) for k in keys):
+                if any(wanted in str(k) for k in keys) and (not alone or len(keys) == 1):
                     first = seen.setdefault(addr, time.monotonic())
                     if time.monotonic() - first >= delay and addr not in killed:
                         # the worker answers on its event loop while its task thread solves
@@ -172,11 +173,13 @@ def test_killed_worker_loses_no_start(tmp_path, cluster, handstand_pool):
 
 
 def test_start_that_keeps_killing_workers_is_failed(tmp_path, cluster, handstand_pool):
+    """Two starts: start-1's worker is killed, then the worker it moved to, each time while start-1
+    is its only task (Dask counts a try for every task a dying worker held)."""
     killed, stop = [], threading.Event()
-    t, result = _sweep_in_thread(_handstand_sweep(tmp_path), tmp_path / "out", scheduler=cluster.scheduler_address,
-                                 stream=open(os.devnull, "w"))
+    t, result = _sweep_in_thread(_handstand_sweep(tmp_path, count=2), tmp_path / "out",
+                                 scheduler=cluster.scheduler_address, stream=open(os.devnull, "w"))
     killer = threading.Thread(target=_kill_worker_under,
-                              args=(cluster.scheduler_address, "start-1-", 2, killed, stop, 0.3))
+                              args=(cluster.scheduler_address, "start-1-", 2, killed, stop, 0.3, True))
     killer.start()
     t.join(300)
     stop.set()
@@ -185,15 +188,15 @@ def test_start_that_keeps_killing_workers_is_failed(tmp_path, cluster, handstand
     assert len(killed) == 2
     info = json.loads((tmp_path / "out" / "alpha=0.01" / "solution.json").read_text())["sweep"]
     by_start = {s["start"]: s for s in info["starts"]}
-    assert sorted(by_start) == [0, 1, 2]
+    assert sorted(by_start) == [0, 1]
     assert by_start[1]["error"] == "its worker died 2 times while solving it (Dask KilledWorker); the start is not retried"
     assert not by_start[1]["success"] and not (tmp_path / "out" / "alpha=0.01" / "start-1").exists()
     ref = {s["start"]: s for s in json.loads((handstand_pool / "alpha=0.01" / "solution.json").read_text())
            ["sweep"]["starts"]}
-    for k in (0, 2):  # the others finished, with the same optima
-        assert by_start[k]["success"] and by_start[k]["J"] == ref[k]["J"]
+    assert by_start[0]["success"] and by_start[0]["J"] == ref[0]["J"]  # the other finished, the same
     # the resumed sweep does not solve the point again: it is finished, its failed start recorded
-    assert run_sweep(_handstand_sweep(tmp_path), tmp_path / "out", workers=1, stream=open(os.devnull, "w")) == 0
+    assert run_sweep(_handstand_sweep(tmp_path, count=2), tmp_path / "out", workers=1,
+                     stream=open(os.devnull, "w")) == 0
 
 
 @pytest.mark.slow  # two LocalClusters started from scratch in subprocesses: ~40 s on 2 shared cores

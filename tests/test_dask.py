@@ -254,6 +254,15 @@ def test_time_limit_stops_and_records_the_start(tmp_path, capsys):
     assert "--time-limit -1.0: expected a number > 0" in capsys.readouterr().err
 
 
+def test_time_limit_on_a_worker(tmp_path, cluster):
+    """The limit is kept in the task, so it holds in a Dask worker's thread as in a pool process."""
+    sweep = _handstand_sweep(tmp_path, count=1)
+    assert run_sweep(sweep, tmp_path / "out", scheduler=cluster.scheduler_address, time_limit=0.2,
+                     stream=open(os.devnull, "w")) == 1
+    (s,) = json.loads((tmp_path / "out" / "alpha=0.01" / "errors.json").read_text())["sweep"]["starts"]
+    assert s["timed_out"] and s["error"].endswith("(limit 0.2 s)")
+
+
 # ------------------------------------------------------------------------------------ the task
 PROBLEMS = [p for p in sorted((ROOT / "examples").glob("*/*.toml"))
             if {"model", "extends"} & set(tomllib.loads(p.read_text()))]

@@ -155,7 +155,9 @@ def cmd_plot(args):
 def cmd_sweep(args):
     from ._sweep import run_sweep
 
-    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers)
+    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers,
+                     scheduler=args.scheduler, tries=args.tries, time_limit=args.time_limit,
+                     connect_timeout=args.connect_timeout)
 
 
 DESCRIPTION = """\
@@ -206,11 +208,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(fn=cmd_solve)
     s = sub.add_parser("sweep", help="solve a grid of parameter values",
                        description="Solve a problem file at every point of a grid of its [parameters] "
-                                   "(a sweep file, docs/sweeps.md) and tabulate the results.")
+                                   "(a sweep file, docs/sweeps.md) and tabulate the results, on a local "
+                                   "process pool or a Dask cluster.")
     s.add_argument("sweep", help="the sweep file (TOML), e.g. examples/handstand/table2.toml")
     s.add_argument("--out", help="output directory (default results/<sweep name>)")
     s.add_argument("--workers", type=int, default=None,
-                   help="number of solves run at once (default: the number of processor cores)")
+                   help="local processes (the pool, or the LocalCluster of --scheduler local); default: one per core")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the starts on the Dask scheduler at ADDRESS (tcp://host:8786), or 'local' for a "
+                        "LocalCluster on this machine; default: a local process pool")
+    s.add_argument("--tries", type=int, default=3,
+                   help="with --scheduler local: solves of one start on workers that die before it is recorded "
+                        "as failed (a running scheduler keeps its own allowed-failures)")
+    s.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop a start after this long and record it as failed (overrides [starts] time_limit)")
+    s.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to try reaching --scheduler ADDRESS")
     s.set_defaults(fn=cmd_sweep)
     s = sub.add_parser("plot", help="figures of a saved solution",
                        description="Draw the figures of a saved solution (a directory written by "

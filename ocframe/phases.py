@@ -83,6 +83,14 @@ class PhasedProblem:
         return sum(ph.problem.duration for ph in self.phases)
 
     @property
+    def model_path(self):  # the shared model (a phase may name its own with the same coordinates)
+        return self.phases[0].problem.model_path
+
+    @property
+    def guess(self):  # each phase has its own [guess]; a sweep's perturbed starts ask the whole
+        return {}
+
+    @property
     def report(self):  # [report] entries are single-phase; a sweep asks every problem for them
         return {}
 

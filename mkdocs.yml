@@ -67,6 +67,7 @@ nav:
   - Other skills:
       - Giant circle: giant-circle.md
       - Back somersault: somersault.md
+      - Flyaway dismount: flyaway.md
   - Gallery: gallery.md
   - Extending:
       - Plugins: plugins.md

@@ -216,3 +216,25 @@ def test_bad_input_names_the_file_the_phase_and_the_fix(tmp_path):
     bad = _phased(tmp_path, BASE + '[[phases]]\nname = "a"\nduration = 0.2\ncontacts = 1\n')
     with pytest.raises(OcframeError, match=r"phase 'a': unknown key 'contacts'; a phase's keys are"):
         load_problem(bad)
+
+
+def test_contact_rest_at_both_ends_and_release():
+    """Collocation holds a held height at its points only, so without more the stuck tip still moves
+    at the phase's end; rest = "both" holds it at rest there, release = true makes the forces zero."""
+    model = load_model(DATA / "free_pendulum.toml")
+    moving = None
+    for rest, release in (("start", False), ("both", False), ("both", True)):
+        pp = load_problem(ROD)
+        pp.phases[1].problem.constraints[0].options.update(rest=rest, release=release)
+        sol = solve(pp)
+        assert sol.success
+        stick = sol.phases[1]
+        end = stick.trajectory(np.array([stick.duration]))
+        v = model.point_jacobian("end", np.asarray(end["q"])[0]) @ np.asarray(end["qd"])[0]
+        if rest == "start":
+            moving = np.abs(v).max()
+        else:
+            assert v == pytest.approx(np.zeros(2), abs=1e-8)
+        if release:
+            assert [end["F_x_end"][0], end["F_y_end"][0]] == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert moving > 1e-4  # what rest = "both" is for

@@ -13,7 +13,11 @@ variables; ``unilateral-contact`` reads the root wrench of a fixed root (paper e
 The forces enter the equations of motion as J_P(q)^T F. A component held at a given value is held
 at every point of the parameterization, its velocity and acceleration at t = 0; a component held
 where it starts has its velocity held at every point and its acceleration at t = 0 (holding more
-would repeat the same condition and break Ipopt's constraint qualification). ``unilateral``
+would repeat the same condition and break Ipopt's constraint qualification). Between collocation
+points a held point can still move (its position is held at the points only), so a stance that ends
+in a take-off may leave with the point moving: ``rest = "both"`` holds the velocity of the
+components held at a value at the end as well, and ``release = true`` makes the forces zero there
+(the contact lets go as the normal force reaches zero). ``unilateral``
 bounds every normal force F_y >= 0; ``friction = f`` bounds the resultant tangential force of the
 contact by the resultant normal force, |sum F_x| <= f sum F_y (one friction cone for the body the
 points belong to). Columns ``F_x_<point>``, ``F_y_<point>`` go to trajectory.csv.
@@ -116,6 +120,12 @@ def build_contact(ctx, opts):
                                         labels=[lab for *_, lab in given]))
     cons.append(PointwiseConstraint("acceleration0", [k[2] for k, _, _ in held], 0.0, 0.0,
                                     at="initial", labels=[lab for *_, lab in held]))
+    if given and opts["rest"] == "both":  # what the points held at a value leave with: rest
+        cons.append(PointwiseConstraint("velocity1", [k[1] for k, _, _ in given], 0.0, 0.0, at="final",
+                                        labels=[lab for *_, lab in given]))
+    if opts["release"]:
+        cons.append(PointwiseConstraint("release", list(syms), 0.0, 0.0, at="final", labels=list(labels),
+                                        unit="N"))
     if opts["unilateral"]:
         cons.append(PointwiseConstraint("normal", normals, 0.0, None, at=opts["at"],
                                         labels=[f"F_y_{n}" for n in spec], unit="N"))
@@ -141,6 +151,11 @@ contact = Plugin(
         "height": Option(0.0, "height of the ground line for hold = ground and normal", unit="m", kind="float"),
         "at": Option("path", "where the unilateral and friction bounds apply: path, all, knots",
                      kind="str", choices=("path", "all", "knots")),
+        "rest": Option("start", "where the points held at a value have their velocity held at zero: 'start' "
+                       "(t = 0), or 'both' (also at the end: a stance that ends in a take-off or a release, "
+                       "whose points must leave at rest)", kind="str", choices=("start", "both")),
+        "release": Option(False, "the contact forces are zero at the end (a take-off, a release: the contact "
+                          "lets go smoothly)", kind="bool"),
     },
     build=build_contact,
 )

@@ -1,10 +1,12 @@
-"""Solve-time benchmark: the free handstand of the spec, N = 20, spline-c3, knots mode.
+"""Solve-time benchmark: the free and the constrained handstand, N = 20, spline-c3, knots mode.
 
 For alpha = 1 and alpha = 0.01, with the exact Hessian and with limited-memory (L-BFGS), prints
 Ipopt's status, iterations, wall time and the time spent in function evaluations. Each solve runs in
 a fresh subprocess after one warm-up solve has filled the code cache, so the figures are solver
-time, not SymPy derivation time. ``--mode dense`` times the dense-mode solves instead (exact
-Hessian; knots-mode start and refinement rounds included, the rounds listed). ``--skills`` times
+time, not SymPy derivation time; "total s" is the whole ``solve()`` call (model builds included).
+``--mode dense`` times the dense-mode solves instead (exact Hessian; knots-mode start and
+refinement rounds included, the rounds listed) beside their knots-mode start, which is the same
+problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's. ``--skills`` times
 the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 
@@ -21,6 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM = ROOT / "examples" / "handstand" / "free.toml"
+HANDSTANDS = [PROBLEM, ROOT / "examples" / "handstand" / "constrained.toml"]
 
 SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
           (ROOT / "examples" / "giant-circle" / "giant.toml", 0.01),
@@ -30,11 +33,13 @@ SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
           (ROOT / "examples" / "handstand" / "floating.toml", 0.01)]
 
 CHILD = """
-import json, sys
+import json, sys, time
 from ocframe._solve import solve
 over = json.loads(sys.argv[2])
+t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
-print(json.dumps({"status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
+total = time.perf_counter() - t0
+print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
                   "wall": sol.wall_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
                   "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
                   "rounds": sol.extra.get("refinement", []), "start": sol.extra.get("dense_start"),
@@ -77,21 +82,26 @@ def main():
             run(alpha, None, None, problem=path, overrides={"alpha": alpha, "N": 4})
         skills()
         return
-    run(1.0, 2, "exact")  # fill the code cache
-    print(f"{'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} "
-          f"{'J':>8} {'J_s':>8} {'J_e':>8}")
-    for alpha in (1.0, 0.01):
-        for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
-            r = run(alpha, args.N, hessian, args.mode)
-            status = "optimal" if r["success"] else r["status"][:10]
-            print(f"{alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} {r['wall']:>7.2f} "
-                  f"{r['eval']:>7.2f} {r['build']:>7.2f} {r['J']:>8.4g} {r['J_s']:>8.4g} {r['J_e']:>8.4g}",
-                  flush=True)
-            if args.mode == "dense":
+    for problem in HANDSTANDS:  # fill the code cache
+        run(1.0, 2, "exact", problem=problem)
+    print(f"{'problem':>12} {'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} "
+          f"{'build s':>7} {'total s':>7} {'J':>8} {'J_s':>8} {'J_e':>8} {'viol':>7}"
+          + (f" {'x knots':>7}" if args.mode == "dense" else ""))
+    for problem in HANDSTANDS:
+        for alpha in (1.0, 0.01):
+            for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
+                r = run(alpha, args.N, hessian, args.mode, problem=problem)
+                status = "optimal" if r["success"] else r["status"][:10]
                 start = r["start"] or {}
-                print(f"{'':>6} knots-mode start: {start.get('iterations', '-')} it; rounds (added points, "
-                      f"iterations): {[(h['added_points'], h['iterations']) for h in r['rounds']]}; "
-                      f"largest relative violation {r['violation']:.1e}", flush=True)
+                ratio = f" {r['wall'] / start['wall_time_s']:>7.2f}" if start.get("wall_time_s") else ""
+                print(f"{problem.stem:>12} {alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} "
+                      f"{r['wall']:>7.2f} {r['eval']:>7.2f} {r['build']:>7.2f} {r['total']:>7.2f} {r['J']:>8.4g} "
+                      f"{r['J_s']:>8.4g} {r['J_e']:>8.4g} {r['violation']:>7.1e}{ratio}", flush=True)
+                if args.mode == "dense":
+                    print(f"{'':>12} knots-mode start: {start.get('iterations', '-')} it, "
+                          f"{start.get('wall_time_s', float('nan')):.2f} s, J {start.get('J', float('nan')):.4g}; "
+                          f"rounds (added points, iterations): "
+                          f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}", flush=True)
 
 
 if __name__ == "__main__":

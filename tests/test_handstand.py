@@ -1,7 +1,8 @@
-"""The handstand reference example, solved from the files in examples/handstand/ (one small point
-of the Table 2 grid), checked against the spec's boundary conditions and the reported numbers."""
+"""The handstand reference example, solved from the files in examples/handstand/ on their defaults
+(dense mode) at N = 5, checked against the spec's boundary conditions and the reported numbers."""
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,11 @@ def test_contact_forces_from_the_wrench_match_the_spec(free5):
 def test_constrained_variant_file_extends_the_free_one():
     p = load_problem(HERE / "constrained.toml")
     assert p.parameters["alpha"] == 0.01 and p.parameters["N"] == 20
+    # Dense mode by default (the main command's answer holds between the knots); the paper's
+    # tables keep its own knots-mode setting.
+    assert p.parameters["mode"] == "dense" and p.parameterization.options["mode"] == "dense"
+    for table in ("table2.toml", "table3.toml"):
+        assert tomllib.loads((HERE / table).read_text())["set"]["mode"] == "knots"
     plugins = [c.plugin for c in p.constraints]
     assert plugins.count("joint-range") == 2 and "unilateral-contact" in plugins
     off = load_problem(HERE / "free.toml", {"safeguards": False})

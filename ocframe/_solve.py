@@ -284,33 +284,7 @@ def _knots_start(problem, guess, progress):
     knots.parameterization.options["mode"] = "knots"
     knots.parameterization.options.pop("extra_times", None)
     start = solve_built(build(knots, guess), progress=progress)
-    if start.status not in (0, 1):
-        return guess, start
-    if "extra_times" in plugin.options:
-        _seed_points(problem, start)
-    return start, start
-
-
-def _violation_peaks(sol, tol):
-    """Grid times where the largest relative violation exceeds ``tol`` and is a local maximum in
-    time: one point per violated stretch of the grid, not all of its points."""
-    t, rel = sol._violation_rows
-    left = np.concatenate([[-np.inf], rel[:-1]])
-    right = np.concatenate([rel[1:], [-np.inf]])
-    return t[(rel > tol) & (rel >= left) & (rel >= right)]
-
-
-def _seed_points(problem, start):
-    """The first dense solve also holds the path constraints at the peaks of the knots-mode
-    optimum's violations (in ``extra_times``, as fractions of the duration, beside any the file
-    gives): where the knots start broke them most. Measured on the handstand, N = 20 (14 points
-    each): J = 1.854 instead of 1.857 (free, alpha = 1) and 0.5658 instead of 0.5710 (constrained,
-    alpha = 0.01), better local optima for the constraints being there from the start."""
-    tol = float(problem.solver.get("refine_tol", 1e-6))
-    frac = _violation_peaks(start, tol) / start.duration
-    given = problem.parameterization.options.get("extra_times", [])
-    problem.parameterization.options["extra_times"] = sorted(set(given) | {round(float(f), 12) * problem.duration
-                                                                           for f in frac})
+    return (start if start.status in (0, 1) else guess), start
 
 
 def _refine(problem, built, sol, progress, base_iterations=0):

@@ -1,8 +1,9 @@
 """The handstand in dense mode: between the knots, where the paper reports infringements, ocframe
 holds the torque bounds and the unilateral contact to 1e-6 (relative to the bound, floor 1) on the
 grid of 50 points per subinterval. Long solves (refinement rounds included), at the issue's N = 20:
-measured 23 s (alpha = 1: knots-mode start + 3 rounds, 159 iterations) and 80 s (alpha = 0.01:
-knots-mode start + 3 rounds, 509 iterations) end to end on the 2-core machine."""
+measured 23 s (alpha = 1: knots-mode start + 3 rounds, 159 iterations) and 70-80 s (alpha = 0.01:
+knots-mode start + 3 rounds, 509 iterations) end to end on the 2-core machine; the main command's
+problem (constrained.toml on its defaults, dense mode) about 60 s idle (424 iterations)."""
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from ocframe._solve import solve
 
 FREE = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "free.toml"
+CONSTRAINED = FREE.parent / "constrained.toml"
 
 
 @pytest.mark.slow
@@ -26,3 +28,16 @@ def test_dense_mode_has_no_violation_between_knots(alpha):
     # Every other path constraint too (joint ranges, ground clearance).
     assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
     assert sol.extra["refinement"][-1]["added_points"] == 0
+
+
+@pytest.mark.slow
+def test_main_command_problem_is_dense_and_valid():
+    """What `ocframe solve` with no argument solves: constrained.toml on its own defaults is a dense
+    solve whose every path constraint holds on the grid, at the optimum dense mode reached before
+    dense was the default (J = 0.5710)."""
+    sol = solve(CONSTRAINED)
+    assert sol.status in (0, 1), sol.status_msg
+    assert sol.parameterization["mode"] == "dense" and sol.parameters["alpha"] == 0.01
+    assert sol.extra["dense_start"]["used"]
+    assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
+    assert sol.costs["J"] <= 0.5710 * (1 + 1e-3)

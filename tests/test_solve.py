@@ -212,7 +212,7 @@ def test_dense_mode_starts_from_the_knots_optimum():
     """Dense mode first solves the same problem in knots mode; the dense solve starts from it, and
     the iterations of the knots solve and of every refinement round add up to the total."""
     problem = load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "dense"})
-    knots = solve(load_problem(FREE, {"alpha": 1.0, "N": 3}))
+    knots = solve(load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "knots"}))
     sol = solve(problem)
     start = sol.extra["dense_start"]
     assert start["used"] and start["mode"] == "knots"

@@ -9,8 +9,10 @@ refinement rounds included, the rounds listed) beside their knots-mode start, wh
 problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's. ``--skills`` times
 the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
+``--phases`` times the multi-phase skills on their files' defaults: the back tuck and the flyaway
+(each phase's duration, the flight's angular-momentum drift and the largest residual per phase).
 
-    python benchmarks/solve.py [--N 20] [--mode dense] [--skills]
+    python benchmarks/solve.py [--N 20] [--mode dense] [--skills] [--phases]
 """
 from __future__ import annotations
 
@@ -44,8 +46,12 @@ print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.succe
                   "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
                   "rounds": sol.extra.get("refinement", []), "start": sol.extra.get("dense_start"),
                   "violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
-                  "duration": sol.duration, "physics": sol.extra.get("physics")}))
+                  "duration": sol.duration, "physics": sol.extra.get("physics"),
+                  "phases": [{"name": p.extra["phase"]["name"], "duration": p.duration, "J": p.costs.get("J"),
+                              "physics": p.extra.get("physics")} for p in sol.phases]}))
 """
+
+PHASED = [ROOT / "examples" / "back-tuck" / "back-tuck.toml", ROOT / "examples" / "flyaway" / "flyaway.toml"]
 
 
 def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None):
@@ -70,13 +76,34 @@ def skills():
               f"{'-' if drift is None else format(drift, '.1e'):>8}", flush=True)
 
 
+def phases():
+    print(f"{'problem':>10} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} {'build s':>7} {'total s':>7} "
+          f"{'J':>8}  phases: duration s, EoM residual, flight H drift")
+    for path in PHASED:
+        r = run(None, None, None, problem=path, overrides={})
+        status = "optimal" if r["success"] else r["status"][:10]
+        parts = []
+        for p in r["phases"]:
+            phys = p["physics"] or {}
+            flight = phys.get("flight") or [{}]
+            drift = flight[0].get("angular_momentum", {}).get("relative_drift")
+            parts.append(f"{p['name']} {p['duration']:.3g} s, {phys.get('eom_residual', {}).get('max', float('nan')):.2g}"
+                         + ("" if drift is None else f", {drift:.1e}"))
+        print(f"{path.stem:>10} {status:>10} {r['iterations']:>5} {r['wall']:>7.2f} {r['eval']:>7.2f} "
+              f"{r['build']:>7.2f} {r['total']:>7.2f} {r['J']:>8.4g}  " + "; ".join(parts), flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--N", type=int, default=20)
     ap.add_argument("--mode", choices=("knots", "dense"), default="knots")
     ap.add_argument("--skills", action="store_true", help="time the giant circle, somersault, floating handstand")
+    ap.add_argument("--phases", action="store_true", help="time the multi-phase skills: back tuck, flyaway")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
+    if args.phases:
+        phases()
+        return
     if args.skills:
         for path, alpha in SKILLS[::2]:  # fill the code cache
             run(alpha, None, None, problem=path, overrides={"alpha": alpha, "N": 4})

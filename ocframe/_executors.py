@@ -83,8 +83,26 @@ def problem_bundle(problem_path: Path, overrides: dict) -> dict:
             raise OcframeError(f"{problem_path.name}: [guess] from = {guess['from']!r}: {src} is not a saved "
                                "solution (solution.json and trajectory.csv); fix the path") from None
         data["guess"] = {**guess, "from": "guess-from"}
+    bundle["files"] = {}
+    for key in ("cost", "constraints", "parameterization", "phases"):
+        if key in data:
+            data[key] = _carry(data[key], problem_path.parent, bundle["files"])
     bundle["toml"] = to_toml(data)
     return bundle
+
+
+def _carry(obj, base: Path, files: dict):
+    """A plugin option naming a file next to the problem (the tracking criterion's record) travels
+    with the task: its bytes go into ``files`` and the option names the bundle's copy."""
+    if isinstance(obj, dict):
+        return {k: _carry(v, base, files) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_carry(v, base, files) for v in obj]
+    if isinstance(obj, str) and not obj.startswith("$") and obj.strip() and (base / obj).is_file():
+        name = f"files/{len(files)}-{Path(obj).name}"
+        files[name] = (base / obj).read_bytes()
+        return name
+    return obj
 
 
 def _unpack(bundle: dict, into: Path) -> Path:
@@ -93,6 +111,9 @@ def _unpack(bundle: dict, into: Path) -> Path:
     (into / "model" / name).write_bytes(text)
     if bundle["from"]:
         _write_files(into / "guess-from", bundle["from"])
+    for name, data in (bundle.get("files") or {}).items():
+        (into / name).parent.mkdir(parents=True, exist_ok=True)
+        (into / name).write_bytes(data)
     path = into / bundle["file"]
     path.write_text(bundle["toml"])
     return path

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import math
 import os
 import signal
@@ -43,7 +44,7 @@ def _di_sweep(tmp_path):
 def _handstand_sweep(tmp_path, count=3, extra=""):
     """The free handstand, N = 3, alpha = 0.01: its starts reach distinct local optima."""
     return _write(tmp_path / "hs.toml", f'problem = "{FREE}"\nname = "hs"\n[grid]\nalpha = [0.01]\n'
-                  f'[set]\nN = 3\n[starts]\ncount = {count}\n' + extra)
+                  f'[set]\nN = 3\nmode = "knots"\n[starts]\ncount = {count}\n' + extra)
 
 
 def _table(out):
@@ -278,18 +279,38 @@ def test_problem_travels_as_text(problem, tmp_path):
     bundle = problem_bundle(problem, {})
     path = _unpack(bundle, tmp_path / "w")
     merged = _read(problem.resolve(), (problem.resolve(),))
-    assert tomllib.loads(bundle["toml"]) == {**merged, "name": load_problem(problem).name,
-                                             "model": f"model/{Path(load_problem(problem).model_path).name}"}
+    text = bundle["toml"]
+    for name, data in bundle["files"].items():  # a file a plugin option names travels as bytes
+        original = next(f for f in problem.parent.iterdir() if f.is_file() and f.name == name.split("-", 1)[1])
+        assert data == original.read_bytes()
+        text = text.replace(json.dumps(name), json.dumps(original.name))
+    assert tomllib.loads(text) == {**merged, "name": load_problem(problem).name,
+                                   "model": f"model/{Path(load_problem(problem).model_path).name}"}
     here, there = load_problem(problem), load_problem(path)
+    if hasattr(here, "phases"):  # a multi-phase problem: each phase travels as a problem of its own
+        assert [(ph.name, ph.transition) for ph in here.phases] == [(ph.name, ph.transition) for ph in there.phases]
+        pairs = [(a.problem, b.problem) for a, b in zip(here.phases, there.phases)]
+    else:
+        pairs = [(here, there)]
+    for here, there in pairs:
+        _same_problem(here, there)
+    assert there.model_path.read_bytes() == here.model_path.read_bytes()
+
+
+def _same_problem(here, there):
     for field in ("name", "duration", "parameters", "parameterization", "cost", "constraints", "guess",
                   "solver", "report", "duration_bounds"):
         a, b = getattr(here, field), getattr(there, field)
         if field == "constraints":
             a, b = [(c.plugin, c.options) for c in a], [(c.plugin, c.options) for c in b]
         elif field in ("parameterization", "cost"):
-            a, b = (a.plugin, a.options), (b.plugin, b.options)
+            a, b = (a.plugin, a.options), (b.plugin, _names_of_copies(b.options))
         assert _nan_eq(a, b), field
-    assert there.model_path.read_bytes() == here.model_path.read_bytes()
+
+
+def _names_of_copies(options):
+    """The options with the bundle's copies of files ("files/0-record.csv") named as the originals."""
+    return json.loads(re.sub(r'"files/\d+-([^"]+)"', r'"\1"', json.dumps(options, default=str)))
 
 
 def _nan_eq(a, b):
@@ -301,10 +322,10 @@ def test_guess_from_travels_with_the_task(tmp_path, handstand_pool):
     from ocframe._executors import problem_bundle, run_start
 
     prob = _write(tmp_path / "from.toml", f'extends = "{FREE}"\n[guess]\nfrom = "{handstand_pool / "alpha=0.01"}"\n')
-    bundle = problem_bundle(prob, {"N": 3, "alpha": 0.01})
+    bundle = problem_bundle(prob, {"N": 3, "alpha": 0.01, "mode": "knots"})
     assert bundle["from"]["trajectory.csv"] == (handstand_pool / "alpha=0.01" / "trajectory.csv").read_bytes()
     assert tomllib.loads(bundle["toml"])["guess"] == {"from": "guess-from"}
-    res = run_start({"bundle": bundle, "overrides": {"N": 3, "alpha": 0.01}, "start": 0, "kind": "own",
+    res = run_start({"bundle": bundle, "overrides": {"N": 3, "alpha": 0.01, "mode": "knots"}, "start": 0, "kind": "own",
                      "sd_deg": 10.0, "from": None, "from_files": None, "point": 0, "time_limit": None})
     assert res["error"] is None and res["success"]
     best = json.loads((handstand_pool / "alpha=0.01" / "solution.json").read_text())

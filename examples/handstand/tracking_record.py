@@ -21,7 +21,7 @@ RATE_HZ, NOISE_DEG, SEED = 100, 0.5, 0
 
 def truth():
     """The optimum the record is made from."""
-    sol = ocframe.solve(HERE / "free.toml", overrides={"alpha": ALPHA, "N": N})
+    sol = ocframe.solve(HERE / "free.toml", overrides={"alpha": ALPHA, "N": N, "mode": "knots"})
     if not sol.success:
         raise SystemExit(f"the source optimum did not converge: {sol.status_msg}")
     return sol

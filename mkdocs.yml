@@ -68,6 +68,7 @@ nav:
       - Giant circle: giant-circle.md
       - Back somersault: somersault.md
       - Flyaway dismount: flyaway.md
+      - Back tuck: back-tuck.md
   - Gallery: gallery.md
   - Extending:
       - Plugins: plugins.md

@@ -231,6 +231,7 @@ def _link(pp, root, before, after, k):
     root.add_component(f"transition_{k}", block)
     block.q = pyo.Constraint(range(n), rule=lambda _, j: ma.q[first, j] - mb.q[last, j] == 0)
     if ph.transition == "continuous":
+        _relax_repeated_holds(before, after)
         block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
         # The torques too: an actuator does not jump because a contact ends or starts, and so a
         # problem cut into phases at any time is the same problem (tests/test_phases.py).
@@ -291,6 +292,22 @@ def _link(pp, root, before, after, k):
         for c in cone:
             block.cone.add(c)
     return {k: (labels, block.impulse)}
+
+
+def _relax_repeated_holds(before, after):
+    """A point held on both sides of a continuous transition: the later phase's position (and
+    rest) rows at its first point repeat the earlier phase's at its last (the same q and q'), which
+    breaks Ipopt's constraint qualification, and its start conditions (at rest, not accelerating)
+    would hold there what one phase does not hold at an interior point; all are left unbounded."""
+    held = {f["point"] for _, contrib, _ in before.contributions.values() for f in contrib.forces}
+    for _, contrib, fams in after.contributions.values():
+        shared = held & {f["point"] for f in contrib.forces}
+        for fd in fams if shared else ():
+            if fd.name not in ("position", "rest", "velocity0", "acceleration0"):
+                continue
+            for r, label in enumerate(fd.labels):
+                if label.rsplit(".", 1)[0] in shared:
+                    fd.lower[0, r], fd.upper[0, r] = -np.inf, np.inf
 
 
 def _total_duration(pp, root, builts):

@@ -238,3 +238,24 @@ def test_contact_rest_at_both_ends_and_release():
         if release:
             assert [end["F_x_end"][0], end["F_y_end"][0]] == pytest.approx([0.0, 0.0], abs=1e-6)
     assert moving > 1e-4  # what rest = "both" is for
+
+
+def test_a_contact_held_across_a_continuous_transition(tmp_path):
+    """The stick phase of rod_impact.toml cut in two (a continuous transition, the tip held on both
+    sides): the later phase's rows that repeat the earlier's at the boundary are left free, so Ipopt
+    solves it (it failed with status -3 before), the tip stays on the floor, and with the force and
+    q'' free to jump at the cut the optimum is no worse than the one-phase stick's on the same mesh."""
+    text = ROD.read_text().replace('model = "free_pendulum.toml"', f'model = "{DATA / "free_pendulum.toml"}"')
+    one = tmp_path / "one.toml"
+    one.write_text(text.replace('name = "stick"\nduration = 0.3', 'name = "stick"\nduration = 0.6\n'
+                                                                 'parameterization = { N = 12 }'))
+    i = text.index("[[phases]]\nname = \"stick\"")
+    second = text[i:].replace('name = "stick"', 'name = "stick2"').replace('transition = "impact"\n', "")
+    two = tmp_path / "two.toml"
+    two.write_text(text + "\n" + second)
+    a, b = solve(two), solve(one)
+    assert a.success and b.success and [p.extra["phase"]["name"] for p in a.phases] == ["fall", "stick", "stick2"]
+    assert a.objective <= b.objective * (1 + 1e-6)
+    model = load_model(DATA / "free_pendulum.toml")
+    tr = a.trajectory(np.linspace(a.phases[1].extra["phase"]["start"], a.duration, 40))
+    assert model.point("end", np.asarray(tr["q"]))[:, 1] == pytest.approx(0.0, abs=1e-3)

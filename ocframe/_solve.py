@@ -311,25 +311,43 @@ def _refine(problem, built, sol, progress, base_iterations=0):
     added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
     history = []
     for k in range(rounds):
-        times = sorted({round(t / sol.duration, 12) for t in sol._violating_times(tol)}
-                       - {round(s, 12) for s in added})
-        history.append({"round": k, "max_relative_violation": max(
-            (v["relative"] for v in sol.violations.values()), default=0.0), "added_points": len(times),
-            "iterations": sol.iterations - base_iterations - sum(h["iterations"] for h in history),
-            "status": sol.status_msg})
+        times = violated_fractions(sol, added, tol)
+        history.append(refinement_round(k, sol, len(times), history, base_iterations))
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
         if not times or sol.status not in (0, 1):
             break
         added = sorted(added + times)
-        if problem.duration_bounds is not None:
-            problem.duration = sol.duration
-        problem.parameterization.options["extra_times"] = [s * problem.duration for s in added]
+        lay_out_round(problem, sol, added)
         built = build(problem, guess=sol)
         new = solve_built(built, progress=progress)
         _count_earlier(new, sol)
         sol = new
     sol.extra["refinement"] = history
     return sol
+
+
+def violated_fractions(sol, added, tol):
+    """The grid times where ``sol`` violates a path constraint by more than ``tol`` (relative), as
+    fractions of its duration, less those already ``added``: the next refinement round's points."""
+    return sorted({round(t / sol.duration, 12) for t in sol._violating_times(tol)} - {round(s, 12) for s in added})
+
+
+def refinement_round(k, sol, added_points, history, base_iterations=0):
+    """The record of refinement round k: its largest violation, the points it adds, its own iterations."""
+    return {"round": k, "max_relative_violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
+            "added_points": added_points,
+            "iterations": sol.iterations - base_iterations - sum(h["iterations"] for h in history),
+            "status": sol.status_msg}
+
+
+def lay_out_round(problem, sol, added):
+    """The next round's problem: a free duration laid out at the optimum found (within its bounds:
+    Ipopt may end a hair outside), the constraint points ``added`` (fractions) at that duration;
+    none added, the points stay as they were (a phase that needs none)."""
+    if problem.duration_bounds is not None:
+        problem.duration = float(np.clip(sol.duration, *problem.duration_bounds))
+    if added:
+        problem.parameterization.options["extra_times"] = [s * problem.duration for s in added]
 
 
 def solve_built(built: Built, progress=None) -> "Solution":

@@ -327,7 +327,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     dense mode, refinement as for one phase (ocframe._solve._refine): the grid times where a
     phase's path constraints are violated become constraint points of that phase, and all phases
     are solved again from the previous solution."""
-    from ._solve import DEFAULT_REFINE, _count_earlier, run_ipopt
+    from ._solve import DEFAULT_REFINE, _count_earlier, lay_out_round, refinement_round, run_ipopt, violated_fractions
 
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
@@ -348,20 +348,14 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
             for part in new.phases:  # one Ipopt run per round for all phases: the same totals
                 part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
         sol = new
-        times = [sorted({round(t / p.duration, 12) for t in p._violating_times(tol)} - {round(s, 12) for s in a})
-                 if _refines(ph) else [] for ph, p, a in zip(pp.phases, sol.phases, added)]
-        history.append({"round": k, "max_relative_violation": max(
-            (v["relative"] for v in sol.violations.values()), default=0.0),
-            "added_points": sum(map(len, times)), "iterations": sol.iterations - sum(h["iterations"] for h in history),
-            "status": sol.status_msg})
+        times = [violated_fractions(p, a, tol) if _refines(ph) else []
+                 for ph, p, a in zip(pp.phases, sol.phases, added)]
+        history.append(refinement_round(k, sol, sum(map(len, times)), history))
         if not any(times) or sol.status not in (0, 1) or k == rounds:
             break
         for ph, p, a, extra in zip(pp.phases, sol.phases, added, times):
             a[:] = sorted(a + extra)
-            lo, hi = ph.problem.duration_bounds or (p.duration, p.duration)
-            ph.problem.duration = float(np.clip(p.duration, lo, hi))  # Ipopt may end a hair outside
-            if a:
-                ph.problem.parameterization.options["extra_times"] = [f * p.duration for f in a]
+            lay_out_round(ph.problem, p, a)
     if len(history) > 1 or history[0]["added_points"]:
         sol.extra["refinement"] = history
     return sol

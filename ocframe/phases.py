@@ -316,8 +316,10 @@ def _total_duration(pp, root, builts):
     guess, bounds = pp.total
     parts = [b.transcription.duration_var if b.transcription.duration_var is not None else b.ctx.duration
              for b in builts]
-    lo, hi = bounds or (guess, guess)
-    root.total_duration = pyo.Constraint(expr=pyo.inequality(lo, sum(parts), hi) if bounds else sum(parts) == guess)
+    if bounds is None:
+        root.total_duration = pyo.Constraint(expr=sum(parts) == guess)
+    else:
+        root.total_duration = pyo.Constraint(expr=pyo.inequality(bounds[0], sum(parts), bounds[1]))
 
 
 # ---- solving ----------------------------------------------------------------------------------

@@ -64,52 +64,75 @@ _UNARY = {
 }
 
 
-def _pyomo_of(expr, env: dict):
-    """A Pyomo expression of a SymPy expression; env maps symbols (and cse temporaries) to Pyomo."""
-    if expr in env:
-        return env[expr]
-    if expr.is_Number:
-        return float(expr)
-    if isinstance(expr, sp.Add):
-        out = 0
-        for a in expr.args:
-            out = out + _pyomo_of(a, env)
-        return out
-    if isinstance(expr, sp.Mul):
-        out = 1
-        for a in expr.args:
-            out = out * _pyomo_of(a, env)
-        return out
-    if isinstance(expr, sp.Pow):
-        base = _pyomo_of(expr.base, env)
+def _source(expr, names: dict, lines: list) -> str:
+    """Python source of a SymPy expression in terms of ``names`` (symbol -> name), one statement per
+    operation appended to ``lines``: flat, so no expression is too deep for the parser. Add and Mul
+    fold left from 0 and 1, and Pow is sqrt, 1/x or **, as ocframe built the Pyomo trees before."""
+    if expr in names:
+        return names[expr]
+    if expr.is_Number or expr in (sp.pi, sp.E):
+        return repr(float(expr))
+    if isinstance(expr, (sp.Add, sp.Mul)):
+        start, op = ("0", " + ") if isinstance(expr, sp.Add) else ("1", " * ")
+        code = op.join([start] + [_source(a, names, lines) for a in expr.args])
+    elif isinstance(expr, sp.Pow):
+        base = _source(expr.base, names, lines)
         if expr.exp == sp.Rational(1, 2):
-            return pyo.sqrt(base)
-        if expr.exp.is_Integer and int(expr.exp) == -1:
-            return 1.0 / base
-        return base ** _pyomo_of(expr.exp, env)
-    if isinstance(expr, sp.Abs):
-        return abs(_pyomo_of(expr.args[0], env))
-    for fn, pfn in _UNARY.items():
-        if isinstance(expr, fn):
-            return pfn(_pyomo_of(expr.args[0], env))
-    if expr in (sp.pi, sp.E):
-        return float(expr)
-    raise NotImplementedError(f"ocframe cannot convert {type(expr).__name__} ({expr}) to Pyomo")
+            code = f"sqrt({base})"
+        elif expr.exp.is_Integer and int(expr.exp) == -1:
+            code = f"1.0 / {base}"
+        else:
+            code = f"{base} ** {_source(expr.exp, names, lines)}"
+    elif isinstance(expr, sp.Abs):
+        code = f"abs({_source(expr.args[0], names, lines)})"
+    else:
+        fn = next((f.__name__ for f in _UNARY if isinstance(expr, f)), None)
+        if fn is None:
+            raise NotImplementedError(f"ocframe cannot convert {type(expr).__name__} ({expr}) to Pyomo")
+        code = f"{fn}({_source(expr.args[0], names, lines)})"
+    tmp = f"_t{len(lines)}"
+    lines.append(f"    {tmp} = {code}")
+    names[expr] = tmp
+    return tmp
+
+
+def _converter(exprs, inputs, params):
+    """A Python function (inputs..., params...) -> the rows as Pyomo expressions."""
+    reps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_pw"))
+    args = [f"_a{i}" for i in range(len(inputs) + len(params))]
+    names = dict(zip(tuple(inputs) + tuple(params), args))
+    lines = []
+    for sym, sub in reps:
+        names[sym] = _source(sub, names, lines)
+    out = [_source(r, names, lines) for r in reduced]
+    src = "def _rows({}):\n{}\n    return [{}]\n".format(", ".join(args), "\n".join(lines) or "    pass",
+                                                        ", ".join(out))
+    env = {f.__name__: pfn for f, pfn in _UNARY.items()}
+    env["sqrt"] = pyo.sqrt
+    exec(compile(src, "<ocframe pyomo rows>", "exec"), env)
+    return env["_rows"]
+
+
+_CONVERTERS: dict = {}
 
 
 class _PyomoBuilder:
-    """Converts one family's SymPy rows to Pyomo, point by point, sharing its common subexpressions."""
+    """Converts one family's SymPy rows to Pyomo, point by point, sharing its common subexpressions.
+
+    The rows become a Python function of a point's Pyomo objects once per process (cached by rows,
+    inputs and parameters: every refinement round rebuilds the same families), so a point costs
+    Pyomo's operator calls only, not a walk of the SymPy tree and SymPy's float conversions
+    (measured with Transcription's point_vars memo: a dense build of the constrained handstand,
+    N = 20, 2.4 s -> 1.1 s, a knots-mode build 1.45 s -> 0.75 s)."""
 
     def __init__(self, exprs, inputs, params):
-        self.inputs, self.params = tuple(inputs), tuple(params)
-        self.reps, self.reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_pw"))
+        key = (tuple(exprs), tuple(inputs), tuple(params))
+        if key not in _CONVERTERS:
+            _CONVERTERS[key] = _converter(exprs, inputs, params)
+        self._fn = _CONVERTERS[key]
 
     def rows(self, in_values, par_values):
-        env = dict(zip(self.inputs, in_values))
-        env.update({s: float(v) for s, v in zip(self.params, par_values)})
-        for sym, sub in self.reps:
-            env[sym] = _pyomo_of(sub, env)
-        return [_pyomo_of(r, env) for r in self.reduced]
+        return self._fn(*in_values, *(float(v) for v in par_values))
 
 
 def _as_rows(exprs) -> list:

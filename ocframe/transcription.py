@@ -70,8 +70,18 @@ class Transcription:
     # interpolated at p.
     expressions: dict = field(default_factory=dict)
     between: dict = field(default_factory=dict)
+    # point -> point_vars' answer, cleared where ocframe adds auxiliaries (every family asks for
+    # every point: measured, a third of a dense handstand build went into answering again).
+    _point_vars: dict = field(default_factory=dict, repr=False)
 
     def point_vars(self, ctx: Context, p: int) -> dict:
+        """{symbol: Pyomo object} at point p (read only: the answer is shared)."""
+        if p in self._point_vars:
+            return self._point_vars[p]
+        self._point_vars[p] = out = self._collect_point_vars(ctx, p)
+        return out
+
+    def _collect_point_vars(self, ctx, p):
         m = self.model
         out = {}
         special = self.expressions.get(p)
@@ -139,6 +149,7 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
             for p, (idx, coef) in tr.between.items():
                 tr.aux.setdefault(int(p), {}).update({s: sum(float(c) * var[pos[int(i)], k] for i, c in zip(idx, coef)
                                                              if c != 0.0) for k, s in enumerate(aux.symbols)})
+        tr._point_vars.clear()
         ctx_syms = tuple(aux.symbols)
         symbols = symbols + ctx_syms
     fams = []
@@ -254,6 +265,7 @@ def drop_unused_jerk(tr: Transcription):
         for name in tr.jerk_components:
             m.del_component(name)
         m.del_component("qddd")
+        tr._point_vars.clear()
 
 
 def set_scaling(tr: Transcription, ctx: Context):

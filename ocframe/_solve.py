@@ -302,10 +302,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
     duration."""
     rounds = int(problem.solver.get("refine", DEFAULT_REFINE))
     tol = float(problem.solver.get("refine_tol", 1e-6))
-    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
-    if rounds <= 0 or "refine" not in getattr(plugin, "capabilities", ()):
-        return sol
-    if problem.parameterization.options.get("mode", "knots") != "dense":
+    if rounds <= 0 or not refines(problem):
         return sol
     T0 = problem.duration
     added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
@@ -324,6 +321,15 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         sol = new
     sol.extra["refinement"] = history
     return sol
+
+
+def refines(problem):
+    """Whether the problem's parameterization takes refinement's points: it has the "refine"
+    capability and is in dense mode (the file's ``mode``, else the plugin's own default)."""
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    mode = plugin.options.get("mode")
+    return ("refine" in getattr(plugin, "capabilities", ())
+            and problem.parameterization.options.get("mode", mode.default if mode else "knots") == "dense")
 
 
 def violated_fractions(sol, added, tol):

@@ -365,12 +365,9 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
 
 def _refines(ph):
     """Whether the phase's parameterization takes refinement's points (dense mode, "refine")."""
-    from . import _registry
+    from ._solve import refines
 
-    plugin = _registry.load("parameterizations", ph.problem.parameterization.plugin)
-    return ("refine" in getattr(plugin, "capabilities", ())
-            and ph.problem.parameterization.options.get("mode", plugin.options.get("mode").default
-                                                        if "mode" in plugin.options else "knots") == "dense")
+    return refines(ph.problem)
 
 
 def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):

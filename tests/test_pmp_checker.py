@@ -44,7 +44,14 @@ def analytic_costate(t):
 
 @pytest.fixture(scope="module")
 def bang():
-    sol = solve(PROBLEM, overrides={"alpha": 0.0, "N": N, "scheme": "collocation"})
+    # The bounds held at the collocation points only (dense mode, not refined): refined, they hold
+    # along the elements' quadratic interpolant of tau too, which cannot jump, and each switch
+    # becomes a short interior arc (measured: 0.031 s, about one element) that the checker counts.
+    from ocframe._problem import load_problem
+
+    p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
+    p.solver["refine"] = 0
+    sol = solve(p)
     assert sol.success, sol
     plugin, opts = _checker()
     return sol, plugin.check(sol, opts)

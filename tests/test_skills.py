@@ -17,6 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ocframe import OcframeError, load_model
+from ocframe._problem import load_problem
 from ocframe._solve import solve
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -96,18 +97,30 @@ def test_floating_handstand_equals_the_fixed_root_one(N):
 
 @pytest.mark.parametrize("D", [0.5, 1.0, 2.0])
 def test_minimum_time_double_integrator(D):
-    sol = solve(DATA / "mintime.toml", overrides={"D": D})
-    assert sol.success
+    """T* = 2 sqrt(D) exactly with |u| <= 1 held at the collocation points only (dense mode without
+    refinement). Refined, as by default, the bound holds along the collocation's interpolant of u
+    too, which cannot jump: the switching element takes a little longer (measured 7.2e-4 T* at
+    every D)."""
     T = 2 * np.sqrt(D)
-    assert abs(sol.duration - T) < 1e-6 * T
-    assert abs(sol.costs["J_T"] - T) < 1e-6 * T
-    tr = sol.trajectory()
+    p = load_problem(DATA / "mintime.toml", {"D": D})
+    p.solver["refine"] = 0
+    points = solve(p)
+    assert points.success
+    assert abs(points.duration - T) < 1e-6 * T
+    assert abs(points.costs["J_T"] - T) < 1e-6 * T
+    tr = points.trajectory()
     t, u = tr["t"], tr["tau"][:, 0]
     h = T / 20
     np.testing.assert_allclose(u[t < T / 2 - h], 1.0, atol=1e-6)
     np.testing.assert_allclose(u[t > T / 2 + h], -1.0, atol=1e-6)
-    assert sol.knots[-1] == pytest.approx(T)
+    assert points.knots[-1] == pytest.approx(T)
     assert tr["q"][-1, 0] == pytest.approx(D, abs=1e-8)
+    sol = solve(DATA / "mintime.toml", overrides={"D": D})
+    assert sol.success and sol.parameterization["mode"] == "dense"
+    assert T < sol.duration < (1 + 2e-3) * T
+    assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
+    tr = sol.trajectory()
+    assert np.abs(tr["tau"]).max() <= 1 + 1e-6 and tr["q"][-1, 0] == pytest.approx(D, abs=1e-8)
 
 
 def test_passive_joint_free_swing_conserves_energy():

@@ -113,6 +113,20 @@ def test_dense_mode_holds_between_points_with_no_other_setting(scheme):
     assert sol.objective == pytest.approx(4.0, rel=2e-2)  # Bryson-Denham, J = 4
 
 
+def test_collocation_without_a_mode_is_dense_and_refined():
+    """A collocation file that does not say mode is in the plugin's default mode, dense, and so is
+    refined like one that says it (before, refinement read a missing mode as knots: the state bound
+    was left 1.0e-4 relative above between the points)."""
+    from ocframe._problem import load_problem
+
+    p = load_problem(DATA / "state_constrained.toml", {"scheme": "collocation"})
+    del p.parameterization.options["mode"]
+    sol = solve(p)
+    assert sol.success and sol.parameterization["mode"] == "dense"
+    assert sol.extra["refinement"][0]["added_points"] > 0
+    assert sol.violations["c3_joint_range.q"]["relative"] <= 1e-6
+
+
 def test_mesh_refinement_drives_the_dynamics_residual_below_its_tolerance():
     """The passive double pendulum on 4 elements leaves 1.9e-2 N m between its collocation points;
     residual_tol = 1e-3 halves the elements where it is larger until it is not (measured: 4 -> 8 ->

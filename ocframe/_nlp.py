@@ -121,7 +121,8 @@ class _Inputs:
         self._jmask = (jpat[self._lin_rows][:, self.lin] @ anz) > 0  # (P, n_lin_rows, L)
         self._hs = np.nonzero(np.isin(f.hess_rows, self.sel) & np.isin(f.hess_cols, self.sel))[0]
         tril = np.tril(np.ones((L, L), bool))
-        self._hmask = (np.einsum("pka,kl,plb->pab", anz, hpat[np.ix_(self.lin, self.lin)], anz) > 0) \
+        # A_p^T H A_p's structure as two batched products (a three-operand einsum took 0.6 s here)
+        self._hmask = ((np.swapaxes(anz, 1, 2) @ hpat[np.ix_(self.lin, self.lin)]) @ anz > 0) \
             & tril[None] if self.lin.size else np.zeros((P, 0, 0), bool)
         # Selected inputs that the Hessian couples with a linear one.
         hr, hc = f.hess_rows, f.hess_cols
@@ -225,6 +226,7 @@ class OcframeNLP(NLP):
                       if not v.fixed]
         self._col = {id(v): i for i, v in enumerate(self._vars)}
         self._n = len(self._vars)
+        self._resolved = {}  # id(input object) -> _resolve's answer
         self._build_constraints(model)
         self._build_objective()
         self._build_hessian()
@@ -236,7 +238,15 @@ class OcframeNLP(NLP):
 
     # ---- layout -------------------------------------------------------------------------------
     def _resolve(self, obj):
-        """(columns, coefficients, constant) of a family input: a VarData or a linear expression."""
+        """(columns, coefficients, constant) of a family input: a VarData or a linear expression.
+        Shared by every family that reads the same object (the spline's q(t_p) feeds them all):
+        measured, resolving each anew took 1.3 s of each dense handstand NLP's set-up."""
+        key = id(obj)
+        if key not in self._resolved:
+            self._resolved[key] = self._resolve_anew(obj)
+        return self._resolved[key]
+
+    def _resolve_anew(self, obj):
         if isinstance(obj, pyo.Var) or getattr(obj, "is_variable_type", lambda: False)():
             if obj.fixed:
                 return [], [], float(pyo.value(obj))

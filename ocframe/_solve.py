@@ -59,10 +59,26 @@ def _call(fn, ctx, options, where):
         raise OcframeError(f"{where}: {exc}") from None
 
 
+_MODELS: dict = {}  # (path, text) -> Model: its SymPy derivations, made once per process
+
+
+def _model(path):
+    """The model of a file, shared by every build of this process while the file reads the same:
+    a dense solve builds four times, and each fresh Model derived its SymPy equations again."""
+    path = Path(path)
+    try:
+        key = (str(path.resolve()), path.read_bytes())
+    except OSError:
+        return load_model(path)  # its own clear error
+    if key not in _MODELS:
+        _MODELS[key] = load_model(path)
+    return _MODELS[key]
+
+
 def build(problem: Problem, guess=None) -> Built:
     """The Pyomo model of a problem (see ocframe.transcription for its layout)."""
     t0 = time.perf_counter()
-    model = load_model(problem.model_path)
+    model = _model(problem.model_path)
     ctx = Context(model, problem.duration, parameters=problem.parameters,
                   duration_bounds=problem.duration_bounds)
     ctx.guess = guess if guess is not None else problem.guess

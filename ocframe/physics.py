@@ -15,6 +15,11 @@ runs it on the saved grid, 50 points per subinterval, and writes it to ``solutio
   (max H - min H) / max |H| over the stretch (0 when H is 0 throughout); ``com.relative_deviation``
   is the largest distance from the ballistic path divided by the largest distance the centre of
   mass travels from its start over the stretch.
+* ``contacts``: for every contact whose forces declare their cone (the ``contact`` plugin's, one
+  cone per contact: its points' forces summed), the smallest normal force of any of its points
+  (N; below 0 the floor pulls, which a unilateral contact forbids) and the smallest friction
+  margin f sum F_y - |sum F_x| (N; below 0 the foot would slide), each with where and when, and
+  ``ok``: whether the unilateral and friction conditions hold to 1e-6 of the body weight.
 """
 from __future__ import annotations
 
@@ -60,6 +65,31 @@ def _stretches(mask, minimum=3):
     return out
 
 
+def _contacts(model, traj, forces):
+    t = np.asarray(traj["t"], float)
+    tol = 1e-6 * model.total_mass * max(model.gravity, 1.0)
+    groups = {}
+    for f in forces:
+        if "cone" in f:
+            groups.setdefault(tuple(f["cone"]["points"]), (f["cone"], []))[1].append(f)
+    out = []
+    for points, (cone, fs) in groups.items():
+        col = lambda c: np.zeros(len(t)) if c is None else np.asarray(traj[c], float)  # noqa: E731
+        normal = np.stack([col(f["columns"][1]) for f in fs])  # (points, len(t))
+        i, k = np.unravel_index(np.argmin(normal), normal.shape)
+        entry = {"points": list(points), "unilateral": cone["unilateral"], "friction": cone["friction"],
+                 "min_normal": {"value": float(normal[i, k]), "point": fs[i]["point"], "t": float(t[k]), "unit": "N"}}
+        ok = not cone["unilateral"] or normal[i, k] >= -tol
+        if cone["friction"] is not None:
+            margin = cone["friction"] * normal.sum(axis=0) - np.abs(sum(col(f["columns"][0]) for f in fs))
+            k = int(np.argmin(margin))
+            entry["friction_margin"] = {"min": float(margin[k]), "t": float(t[k]), "unit": "N"}
+            ok = ok and margin[k] >= -tol
+        entry["ok"] = bool(ok)
+        out.append(entry)
+    return out
+
+
 def physics_report(model, traj, actuated, forces=()) -> dict:
     t = np.asarray(traj["t"], float)
     res, gen = residual(model, traj, actuated, forces)
@@ -71,7 +101,7 @@ def physics_report(model, traj, actuated, forces=()) -> dict:
         "t": float(t[i]) if len(t) else 0.0,
         "relative": worst / max(1.0, float(np.abs(gen).max()) if gen.size else 1.0),
         "per_coordinate": {c: float(np.abs(res[:, k]).max()) for k, c in enumerate(model.joint_names)},
-    }, "flight": []}
+    }, "flight": [], "contacts": _contacts(model, traj, forces)}
     if not model.floating:
         return report
     _, mag = _forces_of(model, traj, forces)
@@ -106,4 +136,12 @@ def summary_lines(report) -> list[str]:
         lines.append(f"flight {f['t0']:.4g}-{f['t1']:.4g} s: angular momentum {h['mean']:.4g} {h['unit']}, "
                      f"drift {h['drift']:.2e} {h['unit']} ({h['relative_drift']:.2e} relative); centre of mass off the ballistic path by "
                      f"{c['max_deviation']:.3g} m ({c['relative_deviation']:.2e} relative)")
+    for c in report.get("contacts", []):
+        n = c["min_normal"]
+        line = (f"contact {'+'.join(c['points'])}: smallest normal force {n['value']:.4g} N ({n['point']}, "
+                f"t = {n['t']:.4g} s)")
+        if "friction_margin" in c:
+            m = c["friction_margin"]
+            line += f", smallest friction margin {m['min']:.4g} N (f = {c['friction']:g}, t = {m['t']:.4g} s)"
+        lines.append(line + ("" if c["ok"] else ": VIOLATED (the floor pulls or the contact slides)"))
     return lines

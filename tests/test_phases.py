@@ -259,3 +259,46 @@ def test_a_contact_held_across_a_continuous_transition(tmp_path):
     model = load_model(DATA / "free_pendulum.toml")
     tr = a.trajectory(np.linspace(a.phases[1].extra["phase"]["start"], a.duration, 40))
     assert model.point("end", np.asarray(tr["q"]))[:, 1] == pytest.approx(0.0, abs=1e-3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(a=st.floats(-200.0, 200.0), b=st.floats(1.0, 300.0), f=st.floats(0.1, 1.5))
+def test_physics_report_checks_contact_forces_against_their_cone(a, b, f):
+    """Synthetic forces with a known minimum: F_y = a + b sin(2 pi t) at two points, F_x = 40 N at
+    one of them. The report's smallest normal force is a - b (at t = 3/4), its friction margin
+    min(2 f F_y) - 40, and ``ok`` says whether both are >= 0 (to 1e-6 of the weight)."""
+    from ocframe.physics import physics_report
+
+    model = load_model(DATA / "free_pendulum.toml")
+    t = np.linspace(0.0, 1.0, 201)
+    z = np.zeros((len(t), len(model.joint_names)))
+    fy = a + b * np.sin(2 * np.pi * t)
+    traj = {"t": t, "q": z, "qd": z, "qdd": z, "tau": np.zeros((len(t), 1)),
+            "F_x_p": np.full(len(t), 40.0), "F_y_p": fy, "F_y_r": fy}
+    cone = {"points": ["p", "r"], "unilateral": True, "friction": f}
+    forces = [{"point": "end", "columns": ["F_x_p", "F_y_p"], "cone": cone},
+              {"point": "end", "columns": [None, "F_y_r"], "cone": cone}]
+    (c,) = physics_report(model, traj, ["bend"], forces)["contacts"]
+    assert c["min_normal"]["value"] == pytest.approx(a - b, abs=1e-9)
+    assert c["min_normal"]["t"] == pytest.approx(0.75)
+    assert c["friction_margin"]["min"] == pytest.approx(2 * f * (a - b) - 40.0, abs=1e-9)
+    tol = 1e-6 * 1.5 * 9.81
+    assert c["ok"] == (a - b >= -tol and 2 * f * (a - b) - 40.0 >= -tol)
+
+
+def test_check_reports_the_stance_cone_per_phase(rod, tmp_path):
+    """ocframe check on the saved rod: its stance forces push and stay in the cone (f = 1); the
+    fall has no contact to report."""
+    from ocframe._checks import run_checks
+
+    out = rod.save(tmp_path / "rod")
+    run_checks(out)
+    phys = json.loads((out / "checks.json").read_text())["physics"]["phases"]
+    (c,) = phys["stick"]["contacts"]
+    assert c["points"] == ["end"] and c["ok"] and c["friction"] == 1.0
+    saved = [r for r in csv.DictReader(open(out / "trajectory.csv")) if float(r["phase"]) == 1]
+    fy = np.array([float(r["F_y_end"]) for r in saved])
+    fx = np.array([float(r["F_x_end"]) for r in saved])
+    assert c["min_normal"]["value"] == pytest.approx(fy.min(), abs=1e-6)
+    assert c["friction_margin"]["min"] == pytest.approx((fy - np.abs(fx)).min(), abs=1e-6)
+    assert phys["fall"]["contacts"] == []

@@ -136,6 +136,9 @@ def build_contact(ctx, opts):
         N, T = sum(normals), sum(tangentials)
         cons.append(PointwiseConstraint("friction", [fr * N - T, fr * N + T], 0.0, None, at=opts["at"],
                                         labels=["friction+", "friction-"], unit="N"))
+    cone = {"points": list(spec), "unilateral": bool(opts["unilateral"]), "friction": opts["friction"]}
+    for f in forces:  # what the physics report checks the saved forces against
+        f["cone"] = cone
     aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
     return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
 

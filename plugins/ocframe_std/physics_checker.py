@@ -1,4 +1,5 @@
-"""The ``physics`` checker: equations-of-motion residual and, in flight, the conservation laws.
+"""The ``physics`` checker: equations-of-motion residual, in flight the conservation laws, in
+stance the contact forces against their cones.
 
 Recomputes :func:`ocframe.physics.physics_report` from the saved files (trajectory.csv on its
 own grid, the model of ``model_path`` and the contact forces that solution.json lists), so that
@@ -32,6 +33,6 @@ def check(solution, options):
 plugin = Plugin(
     name="physics",
     description="Equations-of-motion residual on the saved grid; in flight, angular momentum drift "
-                "and the centre of mass against its ballistic path",
+                "and the centre of mass against its ballistic path; contact forces against their cones",
     check=check,
 )

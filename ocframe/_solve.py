@@ -242,16 +242,9 @@ def _refine_mesh(problem, sol, progress):
     residual between collocation points exceeds the tolerance in some elements, halve those
     elements and solve again from the previous solution (at most ``mesh_rounds``, default 4).
     Needs a parameterization with a ``mesh`` option (collocation)."""
-    tol = problem.solver.get("residual_tol")
+    tol = residual_tol(problem.solver, problem.path.name, [problem])
     if tol is None:
         return sol
-    where = f"{problem.path.name}: [solver] residual_tol"
-    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
-        raise OcframeError(f"{where}: expected a positive residual in N m, given {tol!r}")
-    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
-    if "mesh" not in getattr(plugin, "options", {}):
-        raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
-                           "use plugin = \"collocation\" or remove residual_tol")
     rounds = int(problem.solver.get("mesh_rounds", 4))
     history = []
     for k in range(rounds + 1):
@@ -261,20 +254,41 @@ def _refine_mesh(problem, sol, progress):
                         "split": len(bad), "status": sol.status_msg})
         if not len(bad) or sol.status not in (0, 1) or k == rounds:
             break
-        frac = np.asarray(sol.knots, float) / sol.duration
-        mids = (frac[bad] + frac[bad + 1]) / 2
-        frac = np.sort(np.concatenate([frac, mids]))
-        frac[0], frac[-1] = 0.0, 1.0
+        split_elements(problem, sol, bad)
         if problem.duration_bounds is not None:
             problem.duration = sol.duration
-        problem.parameterization.options["mesh"] = frac.tolist()
-        problem.parameterization.options["N"] = len(frac) - 1
         built = build(problem, guess=sol)
         new = _refine(problem, built, solve_built(built, progress=progress), progress)
         _count_earlier(new, sol)
         sol = new
     sol.extra["mesh_refinement"] = history
     return sol
+
+
+def residual_tol(solver, name, problems):
+    """``[solver] residual_tol`` (N m) checked, or None; every problem's parameterization must have a
+    mesh to refine."""
+    tol = solver.get("residual_tol")
+    if tol is None:
+        return None
+    where = f"{name}: [solver] residual_tol"
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
+        raise OcframeError(f"{where}: expected a positive residual in N m, given {tol!r}")
+    for problem in problems:
+        plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+        if "mesh" not in getattr(plugin, "options", {}):
+            raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
+                               "use plugin = \"collocation\" or remove residual_tol")
+    return float(tol)
+
+
+def split_elements(problem, sol, bad):
+    """The next mesh round's layout: the elements ``bad`` of ``sol`` halved (as fractions of T)."""
+    frac = np.asarray(sol.knots, float) / sol.duration
+    frac = np.sort(np.concatenate([frac, (frac[bad] + frac[bad + 1]) / 2]))
+    frac[0], frac[-1] = 0.0, 1.0
+    problem.parameterization.options["mesh"] = frac.tolist()
+    problem.parameterization.options["N"] = len(frac) - 1
 
 
 def _count_earlier(sol, earlier):

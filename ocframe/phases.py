@@ -104,10 +104,9 @@ def load_phases(path: Path, data: dict, params: dict) -> PhasedProblem:
     if data.get("report"):
         raise OcframeError(f"{name}: [report]: not available for a multi-phase problem; solution.json has each "
                            "phase's states at its start and end in trajectory.csv (the phase column)")
-    if "residual_tol" in data.get("solver", {}) or "dense_start" in data.get("solver", {}):
-        key = "residual_tol" if "residual_tol" in data.get("solver", {}) else "dense_start"
-        raise OcframeError(f"{name}: [solver] {key}: not available for a multi-phase problem (its phases are "
-                           "solved together from their guesses); give each phase the N it needs, or remove it")
+    if "dense_start" in data.get("solver", {}):
+        raise OcframeError(f"{name}: [solver] dense_start: not available for a multi-phase problem (its phases "
+                           "are solved together from their guesses); remove it")
     shared = {k: v for k, v in data.items() if k not in ("phases", "duration", "name", "description", "report")}
     phases, seen = [], set()
     for k, table in enumerate(tables, start=1):
@@ -328,15 +327,50 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     """One Ipopt run over all phases; the Solution holds one Solution per phase (``phases``). In
     dense mode, refinement as for one phase (ocframe._solve._refine): the grid times where a
     phase's path constraints are violated become constraint points of that phase, and all phases
-    are solved again from the previous solution."""
-    from ._solve import DEFAULT_REFINE, _count_earlier, lay_out_round, refinement_round, run_ipopt, violated_fractions
+    are solved again from the previous solution. With ``[solver] residual_tol`` (N m), mesh
+    refinement as for one phase (ocframe._solve._refine_mesh): the elements of any phase whose
+    equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
+    again (at most ``mesh_rounds``, default 4)."""
+    from ._solve import _count_earlier, _element_residuals, lay_out_round, residual_tol, split_elements
 
-    pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times and durations
+    pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
         part = _phase_guess(guess, k) if guess is not None and not isinstance(guess, dict) else None
         if part is not None and ph.problem.duration_bounds is not None:
             lo, hi = ph.problem.duration_bounds
             ph.problem.duration = float(np.clip(part.duration, lo, hi))
+    tol = residual_tol(pp.solver, pp.path.name, [ph.problem for ph in pp.phases])
+    sol = _solve_refined(pp, guess, progress)
+    if tol is None:
+        return sol
+    history = []
+    for k in range(int(pp.solver.get("mesh_rounds", 4)) + 1):
+        worst = [_element_residuals(p) for p in sol.phases]
+        bad = [np.nonzero(w > tol)[0] for w in worst]
+        history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
+                        "split": sum(map(len, bad)), "per_phase": {p.extra["phase"]["name"]: {
+                            "elements": len(w), "max_residual": float(w.max()), "split": len(b)}
+                            for p, w, b in zip(sol.phases, worst, bad)}, "status": sol.status_msg})
+        if not any(map(len, bad)) or sol.status not in (0, 1) or k == int(pp.solver.get("mesh_rounds", 4)):
+            break
+        for ph, p, b in zip(pp.phases, sol.phases, bad):
+            added = [t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]
+            lay_out_round(ph.problem, p, added)  # a free duration where the optimum has it
+            if len(b):
+                split_elements(ph.problem, p, b)
+        new = _solve_refined(pp, sol, progress)
+        _count_earlier(new, sol)
+        for part in new.phases:
+            part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
+        sol = new
+    sol.extra["mesh_refinement"] = history
+    return sol
+
+
+def _solve_refined(pp, guess, progress):
+    """One solve of all phases and its dense-mode refinement rounds."""
+    from ._solve import DEFAULT_REFINE, _count_earlier, lay_out_round, refinement_round, run_ipopt, violated_fractions
+
     rounds = int(pp.solver.get("refine", DEFAULT_REFINE))
     tol = float(pp.solver.get("refine_tol", 1e-6))
     added = [[t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]

@@ -302,3 +302,21 @@ def test_check_reports_the_stance_cone_per_phase(rod, tmp_path):
     assert c["min_normal"]["value"] == pytest.approx(fy.min(), abs=1e-6)
     assert c["friction_margin"]["min"] == pytest.approx((fy - np.abs(fx)).min(), abs=1e-6)
     assert phys["fall"]["contacts"] == []
+
+
+def test_mesh_refinement_over_phases():
+    """[solver] residual_tol on a multi-phase problem halves the elements of the phases whose
+    equations-of-motion residual exceeds it, and only theirs (measured on the rod: the stick from
+    6 to 14 elements, 3.6e-2 -> 1.6e-2 N; the fall, 1.3e-3 N, keeps its 6), solving all phases again
+    each round; the report of the final solution agrees."""
+    pp = load_problem(ROD)
+    pp.solver["residual_tol"] = 2e-2
+    sol = solve(pp)
+    assert sol.success
+    rounds = sol.extra["mesh_refinement"]
+    assert rounds[0]["per_phase"]["stick"]["max_residual"] > 2e-2 and rounds[0]["per_phase"]["stick"]["split"] > 0
+    assert rounds[-1]["max_residual"] <= 2e-2
+    fall, stick = sol.phases
+    assert len(fall.knots) == 7 and len(stick.knots) > 7
+    assert all(p.extra["physics"]["eom_residual"]["max"] <= 2e-2 for p in sol.phases)
+    assert sol.objective == pytest.approx(sum(p.costs["J"] for p in sol.phases), rel=1e-9)

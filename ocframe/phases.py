@@ -295,15 +295,19 @@ def _link(pp, root, before, after, k):
 
 
 def _relax_repeated_holds(before, after):
-    """A point held on both sides of a continuous transition: the later phase's position (and
-    rest) rows at its first point repeat the earlier phase's at its last (the same q and q'), which
-    breaks Ipopt's constraint qualification, and its start conditions (at rest, not accelerating)
-    would hold there what one phase does not hold at an interior point; all are left unbounded."""
+    """A point held on both sides of a continuous transition: the later phase's position and
+    velocity rows at its first point (position, rest, velocity, and its start condition velocity0)
+    repeat the earlier phase's at its last, or what one phase leaves free at an interior point (the
+    same q and q'), and holding them twice breaks Ipopt's constraint qualification: they are left
+    unbounded. Its acceleration0 (the held point not accelerating) stays: q'' may jump at the
+    transition, so the later phase's first q'' is a variable of its own, and without that row its
+    held component would be free to ring node to midpoint through the whole phase (+a, -a/2, +a,
+    ..., a mode the Hermite-Simpson equations do not see), with the contact force ringing with it."""
     held = {f["point"] for _, contrib, _ in before.contributions.values() for f in contrib.forces}
     for _, contrib, fams in after.contributions.values():
         shared = held & {f["point"] for f in contrib.forces}
         for fd in fams if shared else ():
-            if fd.name not in ("position", "rest", "velocity0", "acceleration0"):
+            if fd.name not in ("position", "rest", "velocity", "velocity0"):
                 continue
             for r, label in enumerate(fd.labels):
                 if label.rsplit(".", 1)[0] in shared:

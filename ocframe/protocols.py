@@ -110,6 +110,9 @@ class PointwiseConstraint:
     labels: Sequence[str] = ()
     # Physical unit of the rows (one string, or one per row), for the violation reports.
     unit: Any = ""
+    # A set of points left out of ``at`` (e.g. "final": a bound that an equality of the same
+    # plugin already decides there, which would otherwise be held twice).
+    except_at: str = ""
 
 
 @dataclass

@@ -144,6 +144,8 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
     fams = []
     for c in contrib.constraints:
         pts = _points(tr, c.at, f"{who}, constraint {c.name!r}")
+        if c.except_at:
+            pts = pts[~np.isin(pts, _points(tr, c.except_at, f"{who}, constraint {c.name!r}"))]
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
             block, c.name, _free_time(ctx, tr, c.exprs), symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),

@@ -11,16 +11,24 @@ variables; ``unilateral-contact`` reads the root wrench of a fixed root (paper e
   finger tip A0 beside the wrist O1).
 
 The forces enter the equations of motion as J_P(q)^T F. A component held at a given value is held
-at every point of the parameterization, its velocity and acceleration at t = 0; a component held
-where it starts has its velocity held at every point and its acceleration at t = 0 (holding more
-would repeat the same condition and break Ipopt's constraint qualification). Between collocation
-points a held point can still move (its position is held at the points only), so a stance that ends
-in a take-off may leave with the point moving: ``rest = "both"`` holds the velocity of the
-components held at a value at the end as well, and ``release = true`` makes the forces zero there
-(the contact lets go as the normal force reaches zero). ``unilateral``
-bounds every normal force F_y >= 0; ``friction = f`` bounds the resultant tangential force of the
-contact by the resultant normal force, |sum F_x| <= f sum F_y (one friction cone for the body the
-points belong to). Columns ``F_x_<point>``, ``F_y_<point>`` go to trajectory.csv.
+(``rest = "start"``, the default) at every point of the parameterization, its velocity and
+acceleration at t = 0; a component held where it starts has its velocity held at every point and
+its acceleration at t = 0 (holding more would repeat the same condition and break Ipopt's
+constraint qualification). The position is held at the points only, and the point's height is not
+linear in q, so the velocity at the phase's end is free in effect: a stance that ends in a
+take-off may leave with its point already moving (the back tuck's feet left at 4 m/s so).
+``rest = "both"`` holds the components held at a value by their position and velocity at the knots
+(a collocation's element ends: the phase's last point among them) instead: as many conditions,
+the same ones for a point that moves linearly with q, and the point exactly at rest at every
+element end. (The velocity at the end added to the default's rows would nearly repeat them, the
+constraints' gradients nearly dependent.) ``release = true`` makes the contact's forces zero at the phase's end (it
+lets go as the normal force reaches zero), ``release = ["heel"]`` those of the points named only
+(a heel that leaves the floor while the toe pushes on). ``unilateral`` bounds every normal force
+F_y >= 0; ``friction = f`` bounds the resultant tangential force of the contact by the resultant
+normal force, |sum F_x| <= f sum F_y (one friction cone for the body the points belong to). At
+the release these bounds are left out where the zero forces already decide them (the released
+points' normal bounds, and the cone when every point is released). Columns ``F_x_<point>``,
+``F_y_<point>`` go to trajectory.csv.
 
 ``unilateral-contact`` (root wrench, fixed root):
 
@@ -52,6 +60,21 @@ def _supports(ctx, opts):
 
 
 _HOLDS = ("fixed", "ground", "normal")
+
+
+def _released(ctx, opts, spec):
+    """The points whose forces are zero at the phase's end: all (release = true), none, or a list."""
+    value = opts["release"]
+    if isinstance(value, bool):
+        return list(spec) if value else []
+    if isinstance(value, str):
+        value = [value]
+    if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+        raise ctx.error("release", f"expected true, false or a list of the contact's points, given {value!r}")
+    unknown = [v for v in value if v not in spec]
+    if unknown:
+        raise ctx.error("release", f"{unknown[0]!r} is not one of the contact's points ({', '.join(spec)})")
+    return value
 
 
 def build_contact(ctx, opts):
@@ -108,34 +131,47 @@ def build_contact(ctx, opts):
     given = [h for h in held if h[1] is not None]  # held at a value: its position
     free = [h for h in held if h[1] is None]  # held where it starts: its velocity
     cons = []
+    both = opts["rest"] == "both"
     if given:
+        # rest = "start": the position at every point, the velocity at t = 0. rest = "both": the
+        # position and the velocity at the knots (a collocation's element ends), the last one
+        # included. Both hold two conditions per element, and for a point that moves linearly
+        # with q they are the same conditions; the velocity at the end added to the first would
+        # nearly repeat them (Ipopt's constraint qualification).
         targets = [t for _, t, _ in given]
-        cons.append(PointwiseConstraint("position", [k[0] for k, _, _ in given], targets, targets, at="dynamics",
-                                        labels=[lab for *_, lab in given]))
+        cons.append(PointwiseConstraint("position", [k[0] for k, _, _ in given], targets, targets,
+                                        at="knots" if both else "dynamics", labels=[lab for *_, lab in given]))
     if free:
         cons.append(PointwiseConstraint("rest", [k[1] for k, _, _ in free], 0.0, 0.0, at="dynamics",
                                         labels=[lab for *_, lab in free]))
     if given:
-        cons.append(PointwiseConstraint("velocity0", [k[1] for k, _, _ in given], 0.0, 0.0, at="initial",
-                                        labels=[lab for *_, lab in given]))
+        cons.append(PointwiseConstraint("velocity" if both else "velocity0", [k[1] for k, _, _ in given], 0.0, 0.0,
+                                        at="knots" if both else "initial", labels=[lab for *_, lab in given]))
     cons.append(PointwiseConstraint("acceleration0", [k[2] for k, _, _ in held], 0.0, 0.0,
                                     at="initial", labels=[lab for *_, lab in held]))
-    if given and opts["rest"] == "both":  # what the points held at a value leave with: rest
-        cons.append(PointwiseConstraint("velocity1", [k[1] for k, _, _ in given], 0.0, 0.0, at="final",
-                                        labels=[lab for *_, lab in given]))
-    if opts["release"]:
-        cons.append(PointwiseConstraint("release", list(syms), 0.0, 0.0, at="final", labels=list(labels),
-                                        unit="N"))
+    release = _released(ctx, opts, spec)
+    if release:
+        rel = [i for i, lab in enumerate(labels) if lab[len("F_x_"):] in release]
+        cons.append(PointwiseConstraint("release", [syms[i] for i in rel], 0.0, 0.0, at="final",
+                                        labels=[labels[i] for i in rel], unit="N"))
+    # At the release the bounds below are decided by the forces' zeros: they are left out there
+    # (held twice they would make the constraints' gradients dependent).
+    names = list(spec)
     if opts["unilateral"]:
-        cons.append(PointwiseConstraint("normal", normals, 0.0, None, at=opts["at"],
-                                        labels=[f"F_y_{n}" for n in spec], unit="N"))
+        for kept, part in ((True, [n for n in names if n not in release]), (False, [n for n in names if n in release])):
+            if part:
+                cons.append(PointwiseConstraint("normal" if kept else "normal_released",
+                                                [normals[names.index(n)] for n in part], 0.0, None, at=opts["at"],
+                                                labels=[f"F_y_{n}" for n in part], unit="N",
+                                                except_at="" if kept else "final"))
     if opts["friction"] is not None:
         fr = opts["friction"]
         if fr < 0:
             raise ctx.error("friction", f"expected a coefficient >= 0, given {fr}")
         N, T = sum(normals), sum(tangentials)
         cons.append(PointwiseConstraint("friction", [fr * N - T, fr * N + T], 0.0, None, at=opts["at"],
-                                        labels=["friction+", "friction-"], unit="N"))
+                                        labels=["friction+", "friction-"], unit="N",
+                                        except_at="final" if set(release) == set(names) else ""))
     aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
     return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
 
@@ -151,11 +187,13 @@ contact = Plugin(
         "height": Option(0.0, "height of the ground line for hold = ground and normal", unit="m", kind="float"),
         "at": Option("path", "where the unilateral and friction bounds apply: path, all, knots",
                      kind="str", choices=("path", "all", "knots")),
-        "rest": Option("start", "where the points held at a value have their velocity held at zero: 'start' "
-                       "(t = 0), or 'both' (also at the end: a stance that ends in a take-off or a release, "
-                       "whose points must leave at rest)", kind="str", choices=("start", "both")),
+        "rest": Option("start", "how the points held at a value are held: 'start' (their position at every point, "
+                       "their velocity at t = 0), or 'both' (position and velocity at the knots, the end "
+                       "included: a stance that ends in a take-off or a release, whose points must leave at "
+                       "rest)", kind="str", choices=("start", "both")),
         "release": Option(False, "the contact forces are zero at the end (a take-off, a release: the contact "
-                          "lets go smoothly)", kind="bool"),
+                          "lets go smoothly): true (all its points), or a list of its points (a heel that "
+                          "leaves the floor while the toe stays)", kind="any"),
     },
     build=build_contact,
 )

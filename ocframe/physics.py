@@ -139,7 +139,7 @@ def summary_lines(report) -> list[str]:
     for c in report.get("contacts", []):
         n = c["min_normal"]
         line = (f"contact {'+'.join(c['points'])}: smallest normal force {n['value']:.4g} N ({n['point']}, "
-                f"t = {n['t']:.4g} s)")
+                f"t = {n['t']:.4g} s{'' if c['unilateral'] else '; not unilateral: it may pull'})")
         if "friction_margin" in c:
             m = c["friction_margin"]
             line += f", smallest friction margin {m['min']:.4g} N (f = {c['friction']:g}, t = {m['t']:.4g} s)"

@@ -107,6 +107,10 @@ def test_stance_forces_push_and_stay_in_the_friction_cone(tuck, name):
     assert all(tr[f"F_y_{pt}"].min() >= -tol for pt in STANCES[name])
     assert np.all(np.abs(tr["F_x_toe"]) <= f * ny + tol)
     assert ny.max() > weight  # the floor carries the body (and more: the push and the stop)
+    # ocframe's own physics report agrees (its smallest normal force is this grid's)
+    (c,) = p.extra["physics"]["contacts"]
+    assert c["ok"] and c["friction"] == f
+    assert c["min_normal"]["value"] == pytest.approx(min(tr[f"F_y_{pt}"].min() for pt in STANCES[name]), abs=1e-6)
 
 
 def test_impact_is_plastic_and_balances_momentum(tuck):

@@ -125,13 +125,17 @@ def _write_files(directory: Path, files: dict):
         (directory / name).write_bytes(data)
 
 
-def write_start(directory: Path, files: dict, model_path: str):
+def write_start(directory: Path, files: dict, model_path):
     """The client's copy of a start's solution: written next to DIR/.../start-k and renamed, so a
-    half-written start never counts; solution.json names the model as the client sees it."""
+    half-written start never counts; solution.json names the model as the client sees it
+    (``model_path``: a path, or one per phase of a multi-phase problem, whose phases may each name
+    their own model)."""
     d = json.loads(files["solution.json"])
-    for part in [d] + list(d.get("phases") or []):  # a multi-phase solution names it per phase too
+    parts = [d] + list(d.get("phases") or [])
+    paths = [model_path] * len(parts) if isinstance(model_path, str) else [model_path[0]] + list(model_path)
+    for part, path in zip(parts, paths):
         if "model_path" in part:
-            part["model_path"] = model_path
+            part["model_path"] = path
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     _write_files(tmp, {**files, "solution.json": json.dumps(d, indent=1).encode()})

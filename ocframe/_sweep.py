@@ -309,7 +309,8 @@ def run_sweep(sweep_path, out_dir=None, workers=None, stream=None, *, scheduler=
     for p in points:  # bad parameter names and values fail here, before any process starts
         prob = load_problem(sweep.problem, p.overrides)
         report_keys += [k for k in prob.report if k not in report_keys]
-        model_paths[p.index] = str(prob.model_path)
+        model_paths[p.index] = ([str(ph.problem.model_path) for ph in prob.phases] if hasattr(prob, "phases")
+                                else str(prob.model_path))
     count = sweep.starts
 
     states = [_State(p, count) for p in points]

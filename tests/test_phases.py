@@ -320,3 +320,22 @@ def test_mesh_refinement_over_phases():
     assert len(fall.knots) == 7 and len(stick.knots) > 7
     assert all(p.extra["physics"]["eom_residual"]["max"] <= 2e-2 for p in sol.phases)
     assert sol.objective == pytest.approx(sum(p.costs["J"] for p in sol.phases), rel=1e-9)
+
+
+def test_a_sweep_names_each_phases_own_model(tmp_path):
+    """A phase may name its own model file (same coordinates): it travels with the sweep's task,
+    and the saved solution.json names, per phase, the model file the client has."""
+    import shutil
+
+    from ocframe._sweep import run_sweep
+
+    shutil.copy(DATA / "rotor.toml", tmp_path / "rotor.toml")
+    shutil.copy(DATA / "rotor.toml", tmp_path / "rotor-second.toml")
+    text = DI.read_text().replace('name = "second"\n', 'name = "second"\nmodel = "rotor-second.toml"\n')
+    (tmp_path / "di.toml").write_text(text)
+    (tmp_path / "cut.toml").write_text('problem = "di.toml"\nname = "cut"\n[grid]\nt1 = [0.5]\n')
+    assert run_sweep(tmp_path / "cut.toml", tmp_path / "out", workers=1) == 0
+    d = json.loads(next((tmp_path / "out").rglob("solution.json")).read_text())
+    assert d["J"] == pytest.approx(6.0, rel=1e-6)
+    assert [Path(p["model_path"]) for p in d["phases"]] == [tmp_path / "rotor.toml", tmp_path / "rotor-second.toml"]
+    assert Path(d["model_path"]) == tmp_path / "rotor.toml"

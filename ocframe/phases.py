@@ -335,7 +335,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     refinement as for one phase (ocframe._solve._refine_mesh): the elements of any phase whose
     equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
     again (at most ``mesh_rounds``, default 4)."""
-    from ._solve import _count_earlier, _element_residuals, lay_out_round, residual_tol, split_elements
+    from ._solve import _element_residuals, lay_out_round, residual_tol, split_elements
 
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
@@ -347,33 +347,40 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     sol = _solve_refined(pp, guess, progress)
     if tol is None:
         return sol
-    history = []
-    for k in range(int(pp.solver.get("mesh_rounds", 4)) + 1):
+    history, rounds = [], int(pp.solver.get("mesh_rounds", 4))
+    for k in range(rounds + 1):
         worst = [_element_residuals(p) for p in sol.phases]
         bad = [np.nonzero(w > tol)[0] for w in worst]
         history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
                         "split": sum(map(len, bad)), "per_phase": {p.extra["phase"]["name"]: {
                             "elements": len(w), "max_residual": float(w.max()), "split": len(b)}
                             for p, w, b in zip(sol.phases, worst, bad)}, "status": sol.status_msg})
-        if not any(map(len, bad)) or sol.status not in (0, 1) or k == int(pp.solver.get("mesh_rounds", 4)):
+        if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
             break
         for ph, p, b in zip(pp.phases, sol.phases, bad):
             added = [t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]
             lay_out_round(ph.problem, p, added)  # a free duration where the optimum has it
             if len(b):
                 split_elements(ph.problem, p, b)
-        new = _solve_refined(pp, sol, progress)
-        _count_earlier(new, sol)
-        for part in new.phases:
-            part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
-        sol = new
+        sol = _continued(_solve_refined(pp, sol, progress), sol)
     sol.extra["mesh_refinement"] = history
     return sol
 
 
+def _continued(new, earlier):
+    """A solve continued from ``earlier`` reports the iterations and times of both, the whole and
+    each phase alike (one Ipopt run per round for all phases: the same totals)."""
+    from ._solve import _count_earlier
+
+    _count_earlier(new, earlier)
+    for part in new.phases:
+        part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
+    return new
+
+
 def _solve_refined(pp, guess, progress):
     """One solve of all phases and its dense-mode refinement rounds."""
-    from ._solve import DEFAULT_REFINE, _count_earlier, lay_out_round, refinement_round, run_ipopt, violated_fractions
+    from ._solve import DEFAULT_REFINE, lay_out_round, refinement_round, run_ipopt, violated_fractions
 
     rounds = int(pp.solver.get("refine", DEFAULT_REFINE))
     tol = float(pp.solver.get("refine_tol", 1e-6))
@@ -383,11 +390,7 @@ def _solve_refined(pp, guess, progress):
     for k in range(rounds + 1):
         built = build_phases(pp, guess if sol is None else sol)
         new = combine(built, *run_ipopt(built.model, pp, progress))
-        if sol is not None:
-            _count_earlier(new, sol)
-            for part in new.phases:  # one Ipopt run per round for all phases: the same totals
-                part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
-        sol = new
+        sol = new if sol is None else _continued(new, sol)
         times = [violated_fractions(p, a, tol) if _refines(ph) else []
                  for ph, p, a in zip(pp.phases, sol.phases, added)]
         history.append(refinement_round(k, sol, sum(map(len, times)), history))

@@ -254,9 +254,7 @@ def _refine_mesh(problem, sol, progress):
                         "split": len(bad), "status": sol.status_msg})
         if not len(bad) or sol.status not in (0, 1) or k == rounds:
             break
-        split_elements(problem, sol, bad)
-        if problem.duration_bounds is not None:
-            problem.duration = sol.duration
+        lay_out_mesh_round(problem, sol, bad)
         built = build(problem, guess=sol)
         new = _refine(problem, built, solve_built(built, progress=progress), progress)
         _count_earlier(new, sol)
@@ -282,8 +280,14 @@ def residual_tol(solver, name, problems):
     return float(tol)
 
 
-def split_elements(problem, sol, bad):
-    """The next mesh round's layout: the elements ``bad`` of ``sol`` halved (as fractions of T)."""
+def lay_out_mesh_round(problem, sol, bad):
+    """The next mesh round's problem: laid out as a refinement round's (lay_out_round: a free
+    duration at the optimum found, refinement's points kept as fractions of it), and the elements
+    ``bad`` of ``sol`` halved (the mesh as fractions of T; none, the mesh stays)."""
+    added = [t / problem.duration for t in problem.parameterization.options.get("extra_times", [])]
+    lay_out_round(problem, sol, added)
+    if not len(bad):
+        return
     frac = np.asarray(sol.knots, float) / sol.duration
     frac = np.sort(np.concatenate([frac, (frac[bad] + frac[bad + 1]) / 2]))
     frac[0], frac[-1] = 0.0, 1.0

@@ -335,7 +335,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     refinement as for one phase (ocframe._solve._refine_mesh): the elements of any phase whose
     equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
     again (at most ``mesh_rounds``, default 4)."""
-    from ._solve import _element_residuals, lay_out_round, residual_tol, split_elements
+    from ._solve import _element_residuals, lay_out_mesh_round, residual_tol
 
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
@@ -358,10 +358,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
         if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
             break
         for ph, p, b in zip(pp.phases, sol.phases, bad):
-            added = [t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]
-            lay_out_round(ph.problem, p, added)  # a free duration where the optimum has it
-            if len(b):
-                split_elements(ph.problem, p, b)
+            lay_out_mesh_round(ph.problem, p, b)
         sol = _continued(_solve_refined(pp, sol, progress), sol)
     sol.extra["mesh_refinement"] = history
     return sol

@@ -25,3 +25,18 @@ def handstand_model():
     from ocframe._model import load_model
 
     return load_model(HANDSTAND_MODEL)
+
+
+def phase(sol, name):
+    """The phase of a multi-phase Solution that has this name."""
+    return next(p for p in sol.phases if p.extra["phase"]["name"] == name)
+
+
+def collocation_times(sol):
+    """A collocation solution's (or phase's) element ends and midpoints, in its own time order."""
+    import numpy as np
+
+    k = np.asarray(sol.knots, float)
+    t = np.empty(2 * len(k) - 1)
+    t[0::2], t[1::2] = k, (k[:-1] + k[1:]) / 2
+    return t

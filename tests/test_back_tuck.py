@@ -21,6 +21,7 @@ import pytest
 from ocframe._model import load_model
 from ocframe._problem import load_problem
 from ocframe._solve import solve
+from conftest import phase
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "back-tuck"
 OVER = {"N_push": 6, "N_toes": 3, "N_flight": 30, "N_landing": 5}
@@ -31,10 +32,6 @@ STANCES = {"push": ("toe", "heel"), "toes": ("toe",), "landing": ("toe", "heel")
 def tuck():
     sol = solve(HERE / "back-tuck.toml", overrides=OVER)
     return sol, load_model(HERE / "gymnast-tuck.toml"), load_problem(HERE / "back-tuck.toml", OVER)
-
-
-def _phase(sol, name):
-    return next(p for p in sol.phases if p.extra["phase"]["name"] == name)
 
 
 def test_solves_with_every_duration_free_within_its_bounds(tuck):
@@ -69,7 +66,7 @@ def test_one_backward_turn_from_standing_to_a_stop(tuck):
     assert heel[0] - 1e-6 <= c[0] <= toe[0] + 1e-6
     assert abs(heel[1]) < 1e-6 and abs(toe[1]) < 1e-6
     # it flies: the feet leave the floor
-    fl = _phase(sol, "flight").trajectory()
+    fl = phase(sol, "flight").trajectory()
     assert model.point("toe", fl["q"])[:, 1].max() > 0.3
 
 
@@ -81,7 +78,7 @@ def test_angular_momentum_is_constant_in_flight(tuck):
     collocation error (drift 0.64). The bound 2e-2 is 3.5 times the measured drift; a torque of
     2 N m on the whole body over the flight would change H by 1.5 %."""
     sol, model, _ = tuck
-    fl = _phase(sol, "flight")
+    fl = phase(sol, "flight")
     tr = fl.trajectory(np.asarray(fl.knots, float))
     H = model.momentum(tr["q"], tr["qd"])[:, 2]
     assert H.min() > 0  # counter-clockwise: backward, facing +x
@@ -98,7 +95,7 @@ def test_stance_forces_push_and_stay_in_the_friction_cone(tuck, name):
     """On the saved grid (50 points per element), not only at the constraint points; the normal
     forces of the points the stance holds (the toes phase holds the toe only)."""
     sol, _, pp = tuck
-    p = _phase(sol, name)
+    p = phase(sol, name)
     tr = p.trajectory()
     f = pp.parameters["friction"]
     weight = 67.588 * 9.81
@@ -115,7 +112,7 @@ def test_stance_forces_push_and_stay_in_the_friction_cone(tuck, name):
 
 def test_impact_is_plastic_and_balances_momentum(tuck):
     sol, model, _ = tuck
-    fl, land = _phase(sol, "flight"), _phase(sol, "landing")
+    fl, land = phase(sol, "flight"), phase(sol, "landing")
     qm, qdm = (a[1] for a in _ends(fl))
     qp, qdp = (a[0] for a in _ends(land))
     np.testing.assert_allclose(qp, qm, atol=1e-8)  # q continuous
@@ -146,14 +143,14 @@ def test_feet_at_rest_when_they_leave_and_at_the_stop(tuck):
     4.03 m/s.) The forces of the points that leave are zero there."""
     sol, model, _ = tuck
     for name, points in STANCES.items():
-        p = _phase(sol, name)
+        p = phase(sol, name)
         q, qd = (a[1] for a in _ends(p))
         for pt in points:
             pos, vel = model.point(pt, q[None], qd[None])
             assert abs(pos[0, 1]) < 1e-6 and np.abs(vel).max() < 1e-3, (name, pt, vel)
     weight = 67.588 * 9.81
     for name, cols in (("push", ("F_y_heel",)), ("toes", ("F_x_toe", "F_y_toe"))):
-        p = _phase(sol, name)
+        p = phase(sol, name)
         end = p.trajectory(np.array([p.duration]))
         for col in cols:
             assert abs(end[col][0]) < 1e-6 * weight, (name, col, end[col][0])

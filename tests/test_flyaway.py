@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ocframe import load_model, load_problem, solve
+from conftest import collocation_times, phase
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "flyaway"
 SMALL = {"N_swing": 16, "N_flight": 12, "N_landing": 6, "mode": "knots"}
@@ -20,18 +21,6 @@ SMALL = {"N_swing": 16, "N_flight": 12, "N_landing": 6, "mode": "knots"}
 def run():
     sol = solve(HERE / "flyaway.toml", overrides=SMALL)
     return sol, load_model(HERE / "gymnast-flyaway.toml"), load_problem(HERE / "flyaway.toml", SMALL)
-
-
-def phase(sol, name):
-    return next(p for p in sol.phases if p.extra["phase"]["name"] == name)
-
-
-def collocation_times(p):
-    """A phase's element ends and midpoints (its own time, from 0)."""
-    k = np.asarray(p.knots, float)
-    t = np.empty(2 * len(k) - 1)
-    t[0::2], t[1::2] = k, (k[:-1] + k[1:]) / 2
-    return t
 
 
 def test_solves_with_durations_within_bounds(run):

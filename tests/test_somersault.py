@@ -12,6 +12,7 @@ import pytest
 from ocframe._model import load_model
 from ocframe._problem import load_problem
 from ocframe._solve import solve
+from conftest import collocation_times
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "somersault"
 N = 20
@@ -21,14 +22,6 @@ N = 20
 def flight():
     sol = solve(HERE / "somersault.toml", overrides={"alpha": 1.0, "N": N})
     return sol, load_model(HERE / "gymnast-flight.toml")
-
-
-def collocation_times(sol):
-    """The element ends (sol.knots) and the element midpoints, in time order."""
-    k = np.asarray(sol.knots, float)
-    t = np.empty(2 * len(k) - 1)
-    t[0::2], t[1::2] = k, (k[:-1] + k[1:]) / 2
-    return t
 
 
 def test_solves_with_a_free_flight_time(flight):

@@ -57,6 +57,14 @@ def _table(name, result, out):
         print(f"  PMP: {pmp.get('formula')}; cost weights {pmp.get('weights_source')}", file=out)
 
 
+def _check(plugin, sol, opts):
+    """A checker's report; a multi-phase solution is checked phase by phase, each phase in its own
+    time (its contacts, its flight, its arcs): ``{"phases": {name: report}}``."""
+    if sol.phases:
+        return {"phases": {p.extra["phase"]["name"]: plugin.check(p, opts) for p in sol.phases}}
+    return plugin.check(sol, opts)
+
+
 def run_checks(directory, out=None) -> int:
     """Run every installed checker on the solution saved in ``directory``; write checks.json there.
     Returns 0 (a checker's findings are data, not an exit status)."""
@@ -73,7 +81,7 @@ def run_checks(directory, out=None) -> int:
         try:
             plugin = _registry.load("checkers", name)
             opts = check_options(plugin, {}, f"checker {name!r}")
-            results[name] = plugin.check(sol, opts)
+            results[name] = _check(plugin, sol, opts)
             _table(name, results[name], out)
         except Exception as exc:  # one broken checker must not hide the others
             results[name] = {"error": f"{type(exc).__name__}: {exc}",

@@ -20,7 +20,8 @@ or an instance -- with these attributes:
 
 ``ocframe.checkers``
     ``name``, ``description``, ``options``, and ``check(solution, options: dict) -> dict``
-    (JSON-serializable), run by ``ocframe check`` on a saved solution.
+    (JSON-serializable), run by ``ocframe check`` on a saved solution (on each phase of a
+    multi-phase solution in turn).
 
 Everything a cost or constraint says is written in the *pointwise* SymPy symbols of one time point,
 found on the ``Context``: ``ctx.q``, ``ctx.qd``, ``ctx.qdd``, ``ctx.tau`` and ``ctx.qddd`` (the

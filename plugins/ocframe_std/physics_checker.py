@@ -14,9 +14,6 @@ from ocframe.protocols import Plugin
 
 
 def check(solution, options):
-    """One report, or for a multi-phase solution one per phase: {"phases": {name: report}}."""
-    if getattr(solution, "phases", None):
-        return {"phases": {p.extra["phase"]["name"]: check(p, options) for p in solution.phases}}
     from ocframe import OcframeError, load_model
 
     path = (solution.extra or {}).get("model_path")

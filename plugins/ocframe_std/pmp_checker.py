@@ -332,8 +332,6 @@ def _pmp(solution, traj, limits, opts):
 # ---- the checker ----------------------------------------------------------------------------------
 
 def check(solution, options: dict) -> dict:
-    if getattr(solution, "phases", None):  # a multi-phase solution: each phase on its own arcs
-        return {"phases": {p.extra["phase"]["name"]: check(p, options) for p in solution.phases}}
     limits, lsource = _torque_limits(solution, options)
     traj = solution.trajectory()
     t = np.asarray(traj["t"], float)

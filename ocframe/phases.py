@@ -237,13 +237,13 @@ def _link(pp, root, before, after, k):
         block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: ma.tau[first, a] - mb.tau[last, a] == 0)
         return {}
     ctx = after.ctx
-    points = [(spec, f) for spec, contrib, _ in after.contributions.values() for f in contrib.forces]
+    points = [f for _, contrib, _ in after.contributions.values() for f in contrib.forces]
     if not points:
         raise OcframeError(
             f"{pp.path.name}: phase {ph.name!r}: transition = \"impact\" needs a contact that starts with "
             "this phase (a contact plugin in its [[phases.constraints]]); add one, or use transition = \"continuous\"")
     labels, force_rows, unilateral, lam = [], [sp.S.Zero] * n, [], []
-    for spec, f in points:
+    for f in points:
         axes = [a for a, col in enumerate(f["columns"]) if col is not None]
         syms = [sp.Symbol(f"impulse_{k}_{len(lam) + i}") for i in range(len(axes))]
         F = [0, 0]
@@ -252,7 +252,7 @@ def _link(pp, root, before, after, k):
             labels.append(f"{'xy'[a]}_{f['point']}")
         lam += syms
         force_rows = [r + g for r, g in zip(force_rows, ctx.generalized_force(f["point"], F))]
-        if spec.options.get("unilateral"):
+        if f.get("cone", {}).get("unilateral"):  # the contact's own declaration, as its forces'
             unilateral.append(len(lam) - 1)  # the normal (y) component is each point's last
     qd_after = tuple(sp.Symbol(f"qd_after_{j}") for j in range(n))
     M = ctx.model.sym_mass_matrix()
@@ -278,8 +278,8 @@ def _link(pp, root, before, after, k):
     add_constraint_family(block, "momentum", rows, tuple(ctx.q) + tuple(ctx.qd) + qd_after + tuple(lam),
                           point_vars, (ctx.t,), [[0.0]], 0.0, 0.0, [0], labels=ctx.joint_names)
     cone = []  # |sum Lambda_x| <= f sum Lambda_y over each contact's points, like its forces
-    for spec, contrib, _ in after.contributions.values():
-        fr = spec.options.get("friction") if contrib.forces else None
+    for _, contrib, _ in after.contributions.values():
+        fr = contrib.forces[0].get("cone", {}).get("friction") if contrib.forces else None
         if fr is None:
             continue
         idx = [i for i, lab in enumerate(labels) if lab.split("_", 1)[1] in {f["point"] for f in contrib.forces}]

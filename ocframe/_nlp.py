@@ -603,6 +603,16 @@ class OcframeNLP(NLP):
     def variables(self):
         return self._vars
 
+    @property
+    def constraint_datas(self):
+        """One ConstraintData per row, in row order."""
+        return self._con_datas
+
+    @property
+    def families(self):
+        """(FamilyData, inputs, first row) of every family evaluated fast."""
+        return self._families
+
     def load_into_model(self, x):
         """Write a primal vector back into the Pyomo variables."""
         for v, val in zip(self._vars, x):

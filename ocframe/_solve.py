@@ -23,8 +23,8 @@ from ._guess import guess_trajectory
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
-from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_unused_jerk,
-                            set_objective, set_scaling)
+from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_unread_torques,
+                            drop_unused_jerk, restore_unread_torques, set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
@@ -103,7 +103,7 @@ def build(problem: Problem, guess=None) -> Built:
             forces.append(contrib.generalized_force)
             force_symbols += [s for aux in contrib.auxiliaries for s in aux.symbols]
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
-        fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where)
+        fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where, hold=problem.hold)
         contributions[name] = (cspec, contrib, fams)
     add_dynamics(ctx, tr, forces, force_symbols)
     if forces:
@@ -116,6 +116,7 @@ def build(problem: Problem, guess=None) -> Built:
     contributions["cost"] = (problem.cost, contrib, fams)
     set_objective(tr, terms)
     drop_unused_jerk(tr)
+    drop_unread_torques(ctx, tr, forces)
     set_scaling(tr, ctx)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
 
@@ -211,6 +212,8 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     guess, start = _knots_start(problem, guess, progress)
     if start is not None and start.message == "interrupted by the user":
         return start
+    if start is not None and start.status in (0, 1) and math.isfinite(hold_margin(problem)):
+        problem.hold = held_pieces(start, None, hold_margin(problem), float(problem.solver.get("refine_tol", 1e-6)))
     built = build(problem, guess)
     sol = solve_built(built, progress=progress)
     if start is None:
@@ -326,6 +329,35 @@ def _knots_start(problem, guess, progress):
     return (start if start.status in (0, 1) else guess), start
 
 
+#: Dense-mode refinement holds a path constraint between the knots only on the subintervals where
+#: it runs within this fraction of its own excursion of a bound (or beyond): ``[solver] hold_margin``.
+DEFAULT_HOLD_MARGIN = 0.05
+
+
+def hold_margin(problem):
+    margin = problem.solver.get("hold_margin", DEFAULT_HOLD_MARGIN)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
+        raise OcframeError(f"{problem.path.name}: [solver] hold_margin: expected a fraction >= 0 (inf: every "
+                           f"constraint on every subinterval), given {margin!r}")
+    return float(margin)
+
+
+def held_pieces(sol, hold, margin, tol):
+    """Where each path constraint is held between the knots next: ``hold`` (family -> subintervals)
+    and every subinterval where ``sol`` violates it by more than ``tol`` or runs within ``margin``
+    of its bound on the 50-per-subinterval grid. Rows far from their bounds do not shape the
+    optimum but cost the KKT factorization as much as active ones: measured on the constrained
+    handstand (N = 20, alpha = 0.01), 95 % of the (family, subinterval) pairs run farther than 2 %
+    from their bounds at the dense optimum."""
+    t, per_family = sol._violation_rows[0], sol._family_rows
+    knots = np.asarray(sol.knots, float)
+    piece = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
+    out = {k: set(v) for k, v in (hold or {}).items()}
+    for key, (viol, slack) in per_family.items():
+        out.setdefault(key, set()).update(int(i) for i in np.unique(piece[(viol > tol) | (slack < margin)]))
+    return {k: sorted(v) for k, v in out.items()}
+
+
 def _refine(problem, built, sol, progress, base_iterations=0):
     """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
     by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
@@ -341,16 +373,21 @@ def _refine(problem, built, sol, progress, base_iterations=0):
     T0 = problem.duration
     added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
     history = []
+    margin = hold_margin(problem)
     for k in range(rounds):
         times = violated_fractions(sol, added, tol)
         history.append(refinement_round(k, sol, len(times), history, base_iterations))
+        if problem.hold is not None:
+            history[-1]["held"] = {f: len(v) for f, v in problem.hold.items()}
+        hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
-        if not times or sol.status not in (0, 1):
+        if (not times and hold == problem.hold) or sol.status not in (0, 1):
             break
+        problem.hold = hold
         added = sorted(added + times)
         lay_out_round(problem, sol, added)
         built = build(problem, guess=sol)
-        new = solve_built(built, progress=progress)
+        new = solve_built(built, progress=progress, warm=sol)
         _count_earlier(new, sol)
         sol = new
     sol.extra["refinement"] = history
@@ -390,19 +427,77 @@ def lay_out_round(problem, sol, added):
         problem.parameterization.options["extra_times"] = [s * problem.duration for s in added]
 
 
-def solve_built(built: Built, progress=None) -> "Solution":
-    nlp, info, wall, history, hessian, interrupted = run_ipopt(built.transcription.model, built.problem, progress)
-    return _solution(built, nlp, info, wall, history, hessian, interrupted=interrupted)
+def solve_built(built: Built, progress=None, warm=None) -> "Solution":
+    """Ipopt on a built problem; ``warm``: an earlier Solution of the same problem (a refinement
+    round's predecessor) whose primal-dual point starts this one where the two NLPs share
+    variables and rows."""
+    start = None if warm is None or getattr(warm, "_point", None) is None else (
+        lambda nlp: _warm_point(built, nlp, warm._point))
+    nlp, info, wall, history, hessian, interrupted = run_ipopt(built.transcription.model, built.problem, progress,
+                                                               start=start)
+    sol = _solution(built, nlp, info, wall, history, hessian, interrupted=interrupted)
+    if "x" in info:
+        xk, gk = _nlp_keys(built, nlp)
+        sol._point = (dict(zip(xk, info["x"])), dict(zip(xk, info["mult_x_L"])), dict(zip(xk, info["mult_x_U"])),
+                      dict(zip(gk, info["mult_g"])))
+    return sol
 
 
-def run_ipopt(model, problem, progress=None):
+def _nlp_keys(built, nlp):
+    """A key per primal and per row that names the same quantity in the NLP of the next
+    refinement round, whose added points shift every point index: pointwise variables and family
+    rows by (component, time as a fraction of the duration, index), the rest by their names."""
+    tr = built.transcription
+    frac = np.round(np.asarray(tr.times, float) / tr.times[-1], 9)
+    at = {}
+    for p, d in tr.aux.items():
+        for v in d.values():
+            if getattr(v, "is_variable_type", lambda: False)():
+                at[id(v)] = (v.parent_component().name, frac[p], v.index()[-1])
+    pointwise = {"q", "qd", "qdd", "tau", "qddd"}
+    xk = []
+    for v in nlp.variables:
+        c = v.parent_component()
+        if id(v) in at:
+            xk.append(at[id(v)])
+        elif c.name in pointwise and c.parent_block() is tr.model:
+            xk.append((c.name, frac[v.index()[0]], v.index()[1]))
+        else:
+            xk.append(v.name)
+    gk = [cd.name for cd in nlp.constraint_datas]
+    for fd, _, row0 in nlp.families:
+        P, r = fd.lower.shape
+        gk[row0:row0 + P * r] = [(fd.qualified_name, frac[p], k) for p in fd.points for k in range(r)]
+    return xk, gk
+
+
+#: Ipopt's warm start, close to the previous optimum: its multipliers and slacks kept as they are.
+WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+              "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+              "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6}
+
+
+def _warm_point(built, nlp, point):
+    """(x0, multipliers of the rows, of the lower and upper bounds) for ``nlp`` from an earlier
+    round's optimum: shared quantities keep their values, new ones their start (multipliers 0)."""
+    xs, zl, zu, lam = point
+    xk, gk = _nlp_keys(built, nlp)
+    x0 = nlp.init_primals()
+    for i, k in enumerate(xk):
+        x0[i] = xs.get(k, x0[i])
+    return (x0, np.array([lam.get(k, 0.0) for k in gk]), np.array([zl.get(k, 0.0) for k in xk]),
+            np.array([zu.get(k, 0.0) for k in xk]))
+
+
+def run_ipopt(model, problem, progress=None, start=None):
     """Ipopt on a Pyomo model with ocframe's options and the problem's [solver]; the solution is
-    loaded into the model. Returns (nlp, info, wall time, history, hessian, interrupted)."""
+    loaded into the model. ``start(nlp) -> (x0, lam, zl, zu)``: a warm start (WARM_IPOPT).
+    Returns (nlp, info, wall time, history, hessian, interrupted)."""
     from pyomo.contrib.pynumero.interfaces.cyipopt_interface import CyIpoptNLP
 
     solver = dict(problem.solver)
     hessian = solver.pop("hessian", "exact")
-    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "mesh_rounds"):
+    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "mesh_rounds", "hold_margin"):
         solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{problem.path.name}: [solver] hessian: expected \"exact\" or "
@@ -410,11 +505,12 @@ def run_ipopt(model, problem, progress=None):
     ipopt_opts = dict(DEFAULT_IPOPT)
     if hessian == "limited-memory":
         ipopt_opts.update(DEFAULT_LIMITED_MEMORY)
-    ipopt_opts.update(solver.pop("ipopt", {}))
+    user_opts = solver.pop("ipopt", {})
+    ipopt_opts.update(user_opts)
     if solver:
         raise OcframeError(f"{problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
-                           "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol "
-                           "and mesh_rounds")
+                           "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol, "
+                           "mesh_rounds and hold_margin")
     nlp = OcframeNLP(model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []
@@ -425,6 +521,9 @@ def run_ipopt(model, problem, progress=None):
             progress(it, obj, inf_pr, inf_du)
         return not stop.hit
 
+    point = None if start is None else start(nlp)
+    if point is not None:
+        ipopt_opts = {**ipopt_opts, **{k: v for k, v in WARM_IPOPT.items() if k not in user_opts}}
     cy = CyIpoptNLP(nlp, intermediate_callback=callback)
     if nlp.has_scaling() and "nlp_scaling_method" not in ipopt_opts:
         cy.set_problem_scaling(nlp.get_obj_scaling(), nlp.get_primals_scaling(), nlp.get_constraints_scaling())
@@ -438,7 +537,10 @@ def run_ipopt(model, problem, progress=None):
     t0 = time.perf_counter()
     nlp.eval_time = 0.0
     with stop:
-        x, info = cy.solve(nlp.init_primals())
+        if point is None:
+            x, info = cy.solve(nlp.init_primals())
+        else:
+            x, info = cy.solve(point[0], lagrange=point[1], zl=point[2], zu=point[3])
     wall = time.perf_counter() - t0
     nlp.load_into_model(x)
     return nlp, info, wall, history, hessian, stop.hit
@@ -453,6 +555,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
     """The Solution of one built problem after Ipopt; ``families``: ids of the FamilyData that
     belong to it when the NLP holds more (the other phases of a multi-phase problem)."""
     tr, ctx, model = built.transcription, built.ctx, built.ctx.model
+    restore_unread_torques(ctx, tr)
     status = int(info["status"])
     # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
     success = status == 0
@@ -513,8 +616,9 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
                 else:
                     sol.costs[k] = v
     sol.violations = violations
-    found, worst = path_violations(built, traj)
+    found, worst, per_family = path_violations(built, traj)
     sol._violation_rows = (np.asarray(traj["t"]), worst)
+    sol._family_rows = per_family
     sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
     sol.extra["cost"] = {"plugin": built.problem.cost.plugin, "options": dict(built.problem.cost.options)}
@@ -550,7 +654,9 @@ def _reported(built, traj, key, spec):
 def path_violations(built, traj):
     """Largest violation of every path-constraint family on the trajectory's grid (50 points per
     subinterval), absolute and relative to max(1, |bound|), and the largest relative violation
-    of any family at each grid time (what refinement reads): ``({family: {...}}, rel (len(t),))``."""
+    of any family at each grid time (what refinement reads), and per family its largest relative
+    violation and smallest relative slack (to the row's excursion on the grid) at each grid time:
+    ``({family: {...}}, rel (len(t),), {family: (rel, slack)})``."""
     import sympy as sp
 
     from ._codegen import compile_family
@@ -567,10 +673,10 @@ def path_violations(built, traj):
     z = np.concatenate(cols, axis=1)
     known = set(syms) | {ctx.t}
     tr = built.transcription
-    path_times = np.asarray(tr.times)[np.asarray(tr.sets["path"], int)] * _time_scale(built)
-    out, worst_at = {}, []
+    scale_t = _time_scale(built)
+    out, worst_at, per_family = {}, [], {}
     for name, (spec, contrib, fams) in built.contributions.items():
-        for c in contrib.constraints:
+        for c, fd in zip(contrib.constraints, fams):
             if c.at != "path":
                 continue
             rows = list(c.exprs)
@@ -585,6 +691,10 @@ def path_violations(built, traj):
                                              np.abs(np.nan_to_num(hi, posinf=0, neginf=0))))
             rel = viol / scale
             worst_at.append(rel.max(axis=1))
+            # Slack relative to each row's own excursion on the grid: how near its bound it runs.
+            slack = np.nan_to_num(np.minimum(vals - lo, hi - vals), nan=-np.inf, posinf=np.inf)
+            span = np.maximum(np.ptp(np.nan_to_num(vals), axis=0), 1e-12)
+            per_family[f"{name}.{c.name}"] = (rel.max(axis=1), (slack / span).min(axis=1))
             i = np.unravel_index(np.argmax(rel), rel.shape)
             label = c.labels[i[1]] if c.labels else str(i[1])
             units = [c.unit] * len(rows) if isinstance(c.unit, str) else list(c.unit)
@@ -594,8 +704,9 @@ def path_violations(built, traj):
                 "absolute": float(viol.max()), "relative": float(rel.max()), "worst": label, "t": t_worst,
                 "value": float(vals[i]), "bound": float(lo[i[1]] if below else hi[i[1]]),
                 "unit": units[i[1]] if units else "",
-                "between_points": bool(np.min(np.abs(path_times - t_worst), initial=np.inf) > 1e-9 * max(1.0, t_worst))}
-    return out, (np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"])))
+                "between_points": bool(np.min(np.abs(tr.times[fd.points] * scale_t - t_worst), initial=np.inf)
+                                       > 1e-9 * max(1.0, t_worst))}
+    return out, (np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"]))), per_family
 
 
 def describe_violation(name, v) -> str:

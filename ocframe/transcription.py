@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
+from pyomo.core.expr.visitor import identify_variables
 
 from ._errors import OcframeError
 from ._guess import guess_trajectory
@@ -73,6 +74,9 @@ class Transcription:
     # point -> point_vars' answer, cleared where ocframe adds auxiliaries (every family asks for
     # every point: measured, a third of a dense handstand build went into answering again).
     _point_vars: dict = field(default_factory=dict, repr=False)
+    # "dynamics" points whose torques nothing but the equations of motion read: ocframe drops those
+    # rows and fixes the torques there, then sets them by inverse dynamics after the solve.
+    unread_tau: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
 
     def point_vars(self, ctx: Context, p: int) -> dict:
         """{symbol: Pyomo object} at point p (read only: the answer is shared)."""
@@ -135,7 +139,16 @@ def _free_time(ctx, tr, expr):
     return sp.sympify(expr).xreplace(rep)
 
 
-def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str):
+def held_points(tr: Transcription, pts, pieces):
+    """The path points a family is held at when refinement holds it between the knots only on
+    ``pieces`` (indices of subintervals between consecutive ``tr.knots``): the knots, and every
+    point inside those pieces."""
+    pts = np.asarray(pts, int)
+    piece = np.clip(np.searchsorted(tr.knots, tr.times[pts], side="right") - 1, 0, len(tr.knots) - 2)
+    return pts[np.isin(pts, tr.sets["knots"]) | np.isin(piece, np.asarray(list(pieces), int))]
+
+
+def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str, hold=None):
     symbols = _all_symbols(ctx, tr)
     for aux in contrib.auxiliaries:
         pts = _points(tr, aux.at, who)
@@ -157,6 +170,8 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         pts = _points(tr, c.at, f"{who}, constraint {c.name!r}")
         if c.except_at:
             pts = pts[~np.isin(pts, _points(tr, c.except_at, f"{who}, constraint {c.name!r}"))]
+        if c.at == "path" and hold is not None:
+            pts = held_points(tr, pts, hold.get(f"{block.local_name}.{c.name}", ()))
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
             block, c.name, _free_time(ctx, tr, c.exprs), symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
@@ -228,26 +243,28 @@ def applied_forces(ctx: Context, forces=()):
     return rhs
 
 
-def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=()):
-    """The equations of motion at the "dynamics" points; ``forces``: the plugins' generalized
-    forces (lists of n expressions). A fully actuated model without forces keeps the residual
-    M q'' + C + G - tau it always had."""
+def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=(), points=None):
+    """The equations of motion at the "dynamics" points (or ``points``); ``forces``: the plugins'
+    generalized forces (lists of n expressions). A fully actuated model without forces keeps the
+    residual M q'' + C + G - tau it always had."""
     model = ctx.model
     if not model.underactuated and not forces:
         residual = model.sym_inverse_dynamics() - sp.Matrix(ctx.tau)
     else:
         residual = model.sym_inverse_dynamics() - sp.Matrix(applied_forces(ctx, forces))
-    pts = np.asarray(tr.sets["dynamics"], int)
+    pts = np.asarray(tr.sets["dynamics"] if points is None else points, int)
     return add_constraint_family(
         tr.model, "dynamics", residual if tr.duration_var is None else _free_time(ctx, tr, residual),
         _all_symbols(ctx, tr) + tuple(force_symbols), lambda p: tr.point_vars(ctx, p),
         (ctx.t,), _params(tr, pts), 0.0, 0.0, pts, labels=ctx.joint_names)
 
 
-def add_contribution(ctx, tr, name, contrib: Contribution, who):
+def add_contribution(ctx, tr, name, contrib: Contribution, who, hold=None):
+    """A plugin's Block; ``hold`` ({"<block>.<constraint>": pieces}, dense-mode refinement's): where
+    each path constraint is held between the knots (None: at every path point)."""
     block = pyo.Block()
     tr.model.add_component(name, block)
-    return _place(block, ctx, tr, contrib, who)
+    return _place(block, ctx, tr, contrib, who, hold)
 
 
 def drop_unused_jerk(tr: Transcription):
@@ -268,6 +285,64 @@ def drop_unused_jerk(tr: Transcription):
             m.del_component(name)
         m.del_component("qddd")
         tr._point_vars.clear()
+
+
+def drop_unread_torques(ctx: Context, tr: Transcription, forces=()):
+    """A fully actuated model's equations of motion at a point only pin that point's torques
+    (tau = M q'' + C + G) when no other row or cost term reads them: dense mode's constraint points
+    that hold no torque bound. Dropping those rows and fixing those torques leaves the same NLP in
+    the other variables, with a KKT system smaller by two rows per torque; restore_unread_torques
+    sets them after the solve."""
+    m = tr.model
+    dyn, tau = m.component("dynamics"), m.component("tau")
+    if ctx.model.underactuated or forces or dyn is None or tau is None or tr.duration_var is not None:
+        return
+    read, seen = set(), set()
+
+    def reads(obj):  # a variable, or a linear expression of some (an interpolated point's input)
+        if id(obj) in seen:
+            return
+        seen.add(id(obj))
+        if getattr(obj, "is_variable_type", lambda: False)():
+            read.add(id(obj))
+        else:
+            read.update(id(v) for v in identify_variables(getattr(obj, "expr", obj)))
+
+    for comp in m.component_objects((pyo.Constraint, pyo.Expression), descend_into=True):
+        fd = getattr(comp, "_ocframe_family", None)
+        if comp is dyn:
+            continue
+        if fd is not None:
+            for row in fd.inputs:
+                for v in row:
+                    reads(v)
+        elif comp.ctype is pyo.Constraint:
+            for cd in comp.values():
+                reads(cd.body)
+    pts = np.asarray(tr.sets["dynamics"], int)
+    own = [[tr.point_vars(ctx, int(p)).get(s) for s in ctx.tau] for p in pts]
+    unread = np.array([all(getattr(v, "is_variable_type", lambda: False)() and id(v) not in read for v in vs)
+                       for vs in own], bool)
+    if not unread.any():
+        return
+    m.del_component(dyn)
+    add_dynamics(ctx, tr, points=pts[~unread])
+    for vs in (own[i] for i in np.nonzero(unread)[0]):
+        for v in vs:
+            v.fix()
+    tr.unread_tau = pts[unread]
+
+
+def restore_unread_torques(ctx: Context, tr: Transcription):
+    """The torques drop_unread_torques fixed, by inverse dynamics of the solved motion."""
+    if not len(tr.unread_tau):
+        return
+    pv = [tr.point_vars(ctx, int(p)) for p in tr.unread_tau]
+    q, qd, qdd = (np.array([[pyo.value(v[s]) for s in syms] for v in pv]) for syms in (ctx.q, ctx.qd, ctx.qdd))
+    tau = ctx.model.inverse_dynamics(q, qd, qdd)
+    for i, v in enumerate(pv):
+        for a, s in enumerate(ctx.tau):
+            v[s].set_value(float(tau[i, a]), skip_validation=True)
 
 
 def set_scaling(tr: Transcription, ctx: Context):

@@ -212,6 +212,8 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     guess, start = _knots_start(problem, guess, progress)
     if start is not None and start.message == "interrupted by the user":
         return start
+    # Held near their bounds from the knots-mode start on; from a given start, everywhere at first.
+    problem.hold = None
     if start is not None and start.status in (0, 1) and math.isfinite(hold_margin(problem)):
         problem.hold = held_pieces(start, None, hold_margin(problem), float(problem.solver.get("refine_tol", 1e-6)))
     built = build(problem, guess)
@@ -358,6 +360,10 @@ def held_pieces(sol, hold, margin, tol):
     return {k: sorted(v) for k, v in out.items()}
 
 
+#: A refinement round starts warm from the previous one when it adds at most this fraction of its points.
+WARM_FRACTION = 0.2
+
+
 def _refine(problem, built, sol, progress, base_iterations=0):
     """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
     by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
@@ -378,7 +384,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         times = violated_fractions(sol, added, tol)
         history.append(refinement_round(k, sol, len(times), history, base_iterations))
         if problem.hold is not None:
-            history[-1]["held"] = {f: len(v) for f, v in problem.hold.items()}
+            history[-1]["held_pieces"] = {f: len(v) for f, v in problem.hold.items()}
         hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
         if (not times and hold == problem.hold) or sol.status not in (0, 1):
@@ -386,8 +392,12 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         problem.hold = hold
         added = sorted(added + times)
         lay_out_round(problem, sol, added)
+        # Warm only after a few added points: measured on the four N = 20 handstands, after adding
+        # 1-49 points to 200-380 a warm round took 9-29 iterations against 18-47 cold, after adding
+        # 50-177 it took 45-94 against 19-66 (Ipopt's barrier is near zero, the new rows violated).
+        few = len(times) <= WARM_FRACTION * len(built.transcription.times)
         built = build(problem, guess=sol)
-        new = solve_built(built, progress=progress, warm=sol)
+        new = solve_built(built, progress=progress, warm=sol if few else None)
         _count_earlier(new, sol)
         sol = new
     sol.extra["refinement"] = history

@@ -337,7 +337,13 @@ DEFAULT_HOLD_MARGIN = 0.05
 
 
 def hold_margin(problem):
-    margin = problem.solver.get("hold_margin", DEFAULT_HOLD_MARGIN)
+    """[solver] hold_margin; by default DEFAULT_HOLD_MARGIN for a parameterization with the "hold"
+    capability (spline-c3), else inf (every constraint everywhere). Collocation does not declare it:
+    measured on the somersault flight (N = 20, alpha = 1), held near its bounds only it ended in a
+    worse local optimum (J = 0.6005 against 0.3565 held everywhere)."""
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    default = DEFAULT_HOLD_MARGIN if "hold" in getattr(plugin, "capabilities", ()) else math.inf
+    margin = problem.solver.get("hold_margin", default)
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
         raise OcframeError(f"{problem.path.name}: [solver] hold_margin: expected a fraction >= 0 (inf: every "
                            f"constraint on every subinterval), given {margin!r}")

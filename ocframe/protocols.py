@@ -14,7 +14,8 @@ or an instance -- with these attributes:
     ``name``, ``description``, ``options``, ``capabilities`` (a set: ``"underactuated"`` -- it
     holds every row of the equations of motion at its points, so passive coordinates and contact
     forces may be posed; ``"free-duration"`` -- it makes ``ctx.duration_bounds`` a variable;
-    ``"refine"`` -- it takes ``extra_times``), and
+    ``"refine"`` -- it takes ``extra_times``; ``"hold"`` -- dense-mode refinement holds each path
+    constraint between its knots only near its bounds by default), and
     ``build(ctx: Context, options: dict) -> ocframe.transcription.Transcription``, built from the
     public names of ``ocframe.transcription`` only (see docs/plugins.md).
 

@@ -55,7 +55,8 @@ def test_one_full_backward_turn_and_landing(flight):
 def test_centre_of_mass_flies_the_parabola(flight):
     """c(t) = c(0) + c'(0) t - g t^2 / 2 e_y at every collocation point. Collocation holds the
     root's equations (m c'' = -m g e_y) there exactly, but c(q) is nonlinear in q: the integration
-    error of Hermite-Simpson remains. Measured at N = 20 from the file's guess (J = 0.38296):
+    error of Hermite-Simpson remains. Measured at N = 20 from the file's guess (J = 0.38296, before
+    refinement rounds started warm; now J = 0.3565, EoM residual 26 N m):
     2.6e-3 m (worst over the 41 points) and 9.4e-3 m/s, against a rise of the centre of mass of
     about 1 m and a take-off speed of 4.5 m/s; the bounds are about 4x and 3x those (1.0e-3 m at
     N = 40, the file's solution, another local optimum)."""

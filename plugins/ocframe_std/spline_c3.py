@@ -152,5 +152,5 @@ plugin = Plugin(
                             choices=("bspline", "paper")),
     },
     build=build,
-    capabilities=frozenset({"refine"}),
+    capabilities=frozenset({"refine", "hold"}),
 )

@@ -3,7 +3,7 @@ holds the torque bounds and the unilateral contact to 1e-6 (relative to the boun
 grid of 50 points per subinterval. Long solves (refinement rounds included), at the issue's N = 20:
 measured 23 s (alpha = 1: knots-mode start + 3 rounds, 159 iterations) and 70-80 s (alpha = 0.01:
 knots-mode start + 3 rounds, 509 iterations) end to end on the 2-core machine; the main command's
-problem (constrained.toml on its defaults, dense mode) about 60 s idle (424 iterations)."""
+problem (constrained.toml on its defaults, dense mode) about 30 s idle (340 iterations)."""
 from pathlib import Path
 
 import pytest
@@ -34,7 +34,7 @@ def test_dense_mode_has_no_violation_between_knots(alpha):
 def test_main_command_problem_is_dense_and_valid():
     """What `ocframe solve` with no argument solves: constrained.toml on its own defaults is a dense
     solve whose every path constraint holds on the grid, at the optimum dense mode reached before
-    dense was the default (J = 0.5710)."""
+    dense was the default (J = 0.5710) or better (0.5658 held near the bounds)."""
     sol = solve(CONSTRAINED)
     assert sol.status in (0, 1), sol.status_msg
     assert sol.parameterization["mode"] == "dense" and sol.parameters["alpha"] == 0.01

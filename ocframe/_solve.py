@@ -355,8 +355,8 @@ def held_pieces(sol, hold, margin, tol):
     and every subinterval where ``sol`` violates it by more than ``tol`` or runs within ``margin``
     of its bound on the 50-per-subinterval grid. Rows far from their bounds do not shape the
     optimum but cost the KKT factorization as much as active ones: measured on the constrained
-    handstand (N = 20, alpha = 0.01), 95 % of the (family, subinterval) pairs run farther than 2 %
-    from their bounds at the dense optimum."""
+    handstand (N = 20, alpha = 0.01), 652 of the 720 (row, subinterval) pairs run farther than 2 %
+    of their excursion from their bounds at the dense optimum."""
     t, per_family = sol._violation_rows[0], sol._family_rows
     knots = np.asarray(sol.knots, float)
     piece = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)

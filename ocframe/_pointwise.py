@@ -44,6 +44,7 @@ class FamilyData:
     weights: np.ndarray | None = None
     points: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     labels: tuple = ()
+    symbols: tuple = ()  # the SymPy symbol of each input
     # What the Pyomo component held when ocframe built it; the fast NLP falls back to the generic
     # path for a component a user has since edited (a row deactivated, a body replaced).
     exprs: list = field(default_factory=list)
@@ -181,7 +182,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     con = pyo.Constraint(range(P), range(m), rule=rule)
     block.add_component(name, con)
     data = FamilyData(name, fam, vars_at, par, lower=lo, upper=up, points=np.asarray(points),
-                      labels=tuple(labels))
+                      labels=tuple(labels), symbols=tuple(inputs))
     data.exprs = [cd.expr for cd in con.values()]
     data.qualified_name = con.name  # "<block>.<name>", how results refer to the family
     con._ocframe_family = data
@@ -204,7 +205,7 @@ def add_integral_family(block, name, integrand, symbols, point_vars, params, par
         total = total + float(w[i]) * builder.rows(vars_at[i], par[i])[0]
     expr = pyo.Expression(expr=total)
     block.add_component(name, expr)
-    data = FamilyData(name, fam, vars_at, par, weights=w, points=np.asarray(points))
+    data = FamilyData(name, fam, vars_at, par, weights=w, points=np.asarray(points), symbols=tuple(inputs))
     data.expr = expr.expr
     expr._ocframe_family = data
     return data

@@ -105,8 +105,8 @@ def build(problem: Problem, guess=None) -> Built:
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
         fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where, hold=problem.hold)
         contributions[name] = (cspec, contrib, fams)
-    add_dynamics(ctx, tr, forces, force_symbols)
     if forces:
+        add_dynamics(ctx, tr, forces, force_symbols)
         _start_forces(ctx, tr, contributions)
     cost_plugin = _registry.load("costs", problem.cost.plugin)
     ctx.plugin = problem.cost.plugin
@@ -116,7 +116,8 @@ def build(problem: Problem, guess=None) -> Built:
     contributions["cost"] = (problem.cost, contrib, fams)
     set_objective(tr, terms)
     drop_unused_jerk(tr)
-    drop_unread_torques(ctx, tr, forces)
+    if not forces:  # after every reader of the torques is in place
+        add_dynamics(ctx, tr, points=drop_unread_torques(ctx, tr))
     set_scaling(tr, ctx)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
 

@@ -287,50 +287,42 @@ def drop_unused_jerk(tr: Transcription):
         tr._point_vars.clear()
 
 
-def drop_unread_torques(ctx: Context, tr: Transcription, forces=()):
-    """A fully actuated model's equations of motion at a point only pin that point's torques
-    (tau = M q'' + C + G) when no other row or cost term reads them: dense mode's constraint points
-    that hold no torque bound. Dropping those rows and fixing those torques leaves the same NLP in
-    the other variables, with a KKT system smaller by two rows per torque; restore_unread_torques
-    sets them after the solve."""
+def drop_unread_torques(ctx: Context, tr: Transcription):
+    """The "dynamics" points at which a fully actuated model's equations of motion are needed, to be
+    called before they are added (build, without plugin forces): there they only pin the point's
+    torques (tau = M q'' + C + G), so where no other row or cost term reads those torques (dense
+    mode's constraint points that hold no torque bound) ocframe fixes them instead, which leaves
+    the same NLP in the other variables with a KKT system smaller by two rows per torque;
+    restore_unread_torques sets them after the solve."""
     m = tr.model
-    dyn, tau = m.component("dynamics"), m.component("tau")
-    if ctx.model.underactuated or forces or dyn is None or tau is None or tr.duration_var is not None:
-        return
+    pts = np.asarray(tr.sets["dynamics"], int)
+    if ctx.model.underactuated or m.component("tau") is None or tr.duration_var is not None:
+        return pts
+    taus = set(ctx.tau)
     read, seen = set(), set()
-
-    def reads(obj):  # a variable, or a linear expression of some (an interpolated point's input)
-        if id(obj) in seen:
-            return
-        seen.add(id(obj))
-        if getattr(obj, "is_variable_type", lambda: False)():
-            read.add(id(obj))
-        else:
-            read.update(id(v) for v in identify_variables(getattr(obj, "expr", obj)))
-
     for comp in m.component_objects((pyo.Constraint, pyo.Expression), descend_into=True):
         fd = getattr(comp, "_ocframe_family", None)
-        if comp is dyn:
+        if fd is None:
+            if comp.ctype is pyo.Constraint:
+                read.update(id(v) for cd in comp.values() for v in identify_variables(cd.body))
             continue
-        if fd is not None:
-            for row in fd.inputs:
-                for v in row:
-                    reads(v)
-        elif comp.ctype is pyo.Constraint:
-            for cd in comp.values():
-                reads(cd.body)
-    pts = np.asarray(tr.sets["dynamics"], int)
+        cols = [k for k, s in enumerate(fd.symbols) if s in taus] if fd.symbols else range(len(fd.inputs[0]))
+        for row in fd.inputs:
+            for k in cols:
+                v = row[k]
+                if getattr(v, "is_variable_type", lambda: False)():
+                    read.add(id(v))
+                elif id(v) not in seen:  # a linear expression of some (an interpolated point's torque)
+                    seen.add(id(v))
+                    read.update(id(x) for x in identify_variables(getattr(v, "expr", v)))
     own = [[tr.point_vars(ctx, int(p)).get(s) for s in ctx.tau] for p in pts]
     unread = np.array([all(getattr(v, "is_variable_type", lambda: False)() and id(v) not in read for v in vs)
                        for vs in own], bool)
-    if not unread.any():
-        return
-    m.del_component(dyn)
-    add_dynamics(ctx, tr, points=pts[~unread])
-    for vs in (own[i] for i in np.nonzero(unread)[0]):
-        for v in vs:
+    for i in np.nonzero(unread)[0]:
+        for v in own[i]:
             v.fix()
     tr.unread_tau = pts[unread]
+    return pts[~unread]
 
 
 def restore_unread_torques(ctx: Context, tr: Transcription):

@@ -465,7 +465,7 @@ def _nlp_keys(built, nlp):
     refinement round, whose added points shift every point index: pointwise variables and family
     rows by (component, time as a fraction of the duration, index), the rest by their names."""
     tr = built.transcription
-    frac = np.round(np.asarray(tr.times, float) / tr.times[-1], 9)
+    frac = np.round(np.asarray(tr.times, float) / tr.knots[-1], 9)
     at = {}
     for p, d in tr.aux.items():
         for v in d.values():

@@ -16,7 +16,8 @@ then adds, in this order and always under the same component names:
 
 * ``dynamics[i, j]`` -- equations of motion M q'' + C + G - S^T tau - (contact forces) = 0 at the
   "dynamics" points, one row per coordinate of q (added after the plugins, which may contribute
-  generalized forces; S selects the actuated coordinates);
+  generalized forces; S selects the actuated coordinates; without such forces after the cost too,
+  and only where some row or cost term reads the torques: drop_unread_torques);
 * one ``Block`` per constraint plugin, ``c_<k>_<plugin>``, holding its families (and auxiliaries);
 * one ``Block`` ``cost`` holding one ``Expression`` per cost term and the auxiliaries of the cost;
 * the ``Objective`` ``objective`` = sum of coefficient * term;

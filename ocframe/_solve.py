@@ -382,6 +382,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
     rounds = int(problem.solver.get("refine", DEFAULT_REFINE))
     tol = float(problem.solver.get("refine_tol", 1e-6))
     if rounds <= 0 or not refines(problem):
+        sol.__dict__.pop("_point", None)
         return sol
     T0 = problem.duration
     added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
@@ -408,6 +409,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         _count_earlier(new, sol)
         sol = new
     sol.extra["refinement"] = history
+    sol.__dict__.pop("_point", None)  # the last round's primal-dual point: no further round reads it
     return sol
 
 
@@ -453,7 +455,7 @@ def solve_built(built: Built, progress=None, warm=None) -> "Solution":
     nlp, info, wall, history, hessian, interrupted = run_ipopt(built.transcription.model, built.problem, progress,
                                                                start=start)
     sol = _solution(built, nlp, info, wall, history, hessian, interrupted=interrupted)
-    if "x" in info:
+    if "x" in info and refines(built.problem):  # what a refinement round may start from
         xk, gk = _nlp_keys(built, nlp)
         sol._point = (dict(zip(xk, info["x"])), dict(zip(xk, info["mult_x_L"])), dict(zip(xk, info["mult_x_U"])),
                       dict(zip(gk, info["mult_g"])))

@@ -215,8 +215,9 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
         return start
     # Held near their bounds from the knots-mode start on; from a given start, everywhere at first.
     problem.hold = None
-    if start is not None and start.status in (0, 1) and math.isfinite(hold_margin(problem)):
-        problem.hold = held_pieces(start, None, hold_margin(problem), float(problem.solver.get("refine_tol", 1e-6)))
+    margin = hold_margin(problem) if start is not None and start.status in (0, 1) else math.inf
+    if math.isfinite(margin):
+        problem.hold = held_pieces(start, None, margin, float(problem.solver.get("refine_tol", 1e-6)))
     built = build(problem, guess)
     sol = solve_built(built, progress=progress)
     if start is None:
@@ -483,11 +484,12 @@ def _nlp_keys(built, nlp):
             xk.append((c.name, frac[v.index()[0]], v.index()[1]))
         else:
             xk.append(v.name)
-    gk = [cd.name for cd in nlp.constraint_datas]
+    gk = [None] * len(nlp.constraint_datas)
     for fd, _, row0 in nlp.families:
         P, r = fd.lower.shape
         gk[row0:row0 + P * r] = [(fd.qualified_name, frac[p], k) for p in fd.points for k in range(r)]
-    return xk, gk
+    # Pyomo's names only for the other rows: generating them is slow, and most rows are families'.
+    return xk, [k if k is not None else cd.name for k, cd in zip(gk, nlp.constraint_datas)]
 
 
 #: Ipopt's warm start, close to the previous optimum: its multipliers and slacks kept as they are.
@@ -635,7 +637,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
                 else:
                     sol.costs[k] = v
     sol.violations = violations
-    found, worst, per_family = path_violations(built, traj)
+    found, per_family = path_violations(built, traj)
+    worst = np.max([rel for rel, _ in per_family.values()], axis=0) if per_family else np.zeros(len(traj["t"]))
     sol._violation_rows = (np.asarray(traj["t"]), worst)
     sol._family_rows = per_family
     sol.violations.update(found)
@@ -672,10 +675,9 @@ def _reported(built, traj, key, spec):
 
 def path_violations(built, traj):
     """Largest violation of every path-constraint family on the trajectory's grid (50 points per
-    subinterval), absolute and relative to max(1, |bound|), and the largest relative violation
-    of any family at each grid time (what refinement reads), and per family its largest relative
-    violation and smallest relative slack (to the row's excursion on the grid) at each grid time:
-    ``({family: {...}}, rel (len(t),), {family: (rel, slack)})``."""
+    subinterval), absolute and relative to max(1, |bound|), and per family its largest relative
+    violation and smallest relative slack (to the row's excursion on the grid) at each grid time,
+    what refinement reads: ``({family: {...}}, {family: (rel (len(t),), slack (len(t),))})``."""
     import sympy as sp
 
     from ._codegen import compile_family
@@ -693,7 +695,7 @@ def path_violations(built, traj):
     known = set(syms) | {ctx.t}
     tr = built.transcription
     scale_t = _time_scale(built)
-    out, worst_at, per_family = {}, [], {}
+    out, per_family = {}, {}
     for name, (spec, contrib, fams) in built.contributions.items():
         for c, fd in zip(contrib.constraints, fams):
             if c.at != "path":
@@ -709,7 +711,6 @@ def path_violations(built, traj):
             scale = np.maximum(1.0, np.where(viol == np.maximum(lo - vals, 0), np.abs(np.nan_to_num(lo, posinf=0, neginf=0)),
                                              np.abs(np.nan_to_num(hi, posinf=0, neginf=0))))
             rel = viol / scale
-            worst_at.append(rel.max(axis=1))
             # Slack relative to each row's own excursion on the grid: how near its bound it runs.
             slack = np.nan_to_num(np.minimum(vals - lo, hi - vals), nan=-np.inf, posinf=np.inf)
             span = np.maximum(np.ptp(np.nan_to_num(vals), axis=0), 1e-12)
@@ -725,7 +726,7 @@ def path_violations(built, traj):
                 "unit": units[i[1]] if units else "",
                 "between_points": bool(np.min(np.abs(tr.times[fd.points] * scale_t - t_worst), initial=np.inf)
                                        > 1e-9 * max(1.0, t_worst))}
-    return out, (np.max(worst_at, axis=0) if worst_at else np.zeros(len(traj["t"]))), per_family
+    return out, per_family
 
 
 def describe_violation(name, v) -> str:

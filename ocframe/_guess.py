@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import OcframeError
+from .spline import interval_of
 
 
 def _angles(value, n, where, angular=None):
@@ -75,7 +76,7 @@ def guess_trajectory(ctx):
     def f(t):
         t = np.atleast_1d(np.asarray(t, float))
         q = np.stack([np.interp(t, kt, kq[:, j]) for j in range(n)], -1)
-        seg = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, len(kt) - 2)
+        seg = interval_of(kt, t)
         qd = (kq[seg + 1] - kq[seg]) / (kt[seg + 1] - kt[seg])[:, None]
         return q, qd, np.zeros_like(q)
 

@@ -23,6 +23,7 @@ from ._guess import guess_trajectory
 from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
+from .spline import interval_of
 from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_unread_torques,
                             drop_unused_jerk, restore_unread_torques, set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
@@ -238,7 +239,7 @@ def _element_residuals(sol):
     res, _ = residual(sol._built.ctx.model, traj, list(sol.actuated_names), sol.extra.get("contact_forces", []))
     worst = np.abs(res).max(axis=1)
     t, k = np.asarray(traj["t"]), np.asarray(sol.knots)
-    elem = np.clip(np.searchsorted(k, t, side="right") - 1, 0, len(k) - 2)
+    elem = interval_of(k, t)
     out = np.zeros(len(k) - 1)
     np.maximum.at(out, elem, worst)
     return out
@@ -361,7 +362,7 @@ def held_pieces(sol, hold, margin, tol):
     of their excursion from their bounds at the dense optimum."""
     t, per_family = sol._violation_rows[0], sol._family_rows
     knots = np.asarray(sol.knots, float)
-    piece = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
+    piece = interval_of(knots, t)
     out = {k: set(v) for k, v in (hold or {}).items()}
     for key, (viol, slack) in per_family.items():
         out.setdefault(key, set()).update(int(i) for i in np.unique(piece[(viol > tol) | (slack < margin)]))

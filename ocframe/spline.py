@@ -30,6 +30,7 @@ __all__ = [
     "coefficient_map",
     "basis",
     "knots",
+    "interval_of",
     "gauss_legendre",
     "parameters_from_function",
     "fit",
@@ -167,6 +168,14 @@ def knots(N: int, T: float) -> np.ndarray:
     t = np.arange(N + 1) * (T / N)
     t[-1] = T   # avoid N*(T/N) != T by rounding
     return t
+
+
+def interval_of(ends, t) -> np.ndarray:
+    """Index i of the interval [ends[i], ends[i+1]) of a mesh (any increasing ends: knots, element
+    ends) holding each time t; the last interval is closed and times outside are clipped to the
+    first or last. Every part of ocframe that assigns times to subintervals uses this one rule."""
+    ends = np.asarray(ends, float)
+    return np.clip(np.searchsorted(ends, np.asarray(t, float), side="right") - 1, 0, len(ends) - 2)
 
 
 def _locate(N: int, T: float, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -36,6 +36,7 @@ from pyomo.core.expr.visitor import identify_variables
 from ._errors import OcframeError
 from ._guess import guess_trajectory
 from ._pointwise import add_constraint_family, add_integral_family
+from .spline import interval_of
 from .protocols import AT, Contribution, Context
 
 __all__ = ["Transcription", "add_pointwise_variables", "guess_trajectory", "add_constraint_family"]
@@ -145,7 +146,7 @@ def held_points(tr: Transcription, pts, pieces):
     ``pieces`` (indices of subintervals between consecutive ``tr.knots``): the knots, and every
     point inside those pieces."""
     pts = np.asarray(pts, int)
-    piece = np.clip(np.searchsorted(tr.knots, tr.times[pts], side="right") - 1, 0, len(tr.knots) - 2)
+    piece = interval_of(tr.knots, tr.times[pts])
     return pts[np.isin(pts, tr.sets["knots"]) | np.isin(piece, np.asarray(list(pieces), int))]
 
 

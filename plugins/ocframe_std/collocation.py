@@ -37,6 +37,7 @@ import pyomo.environ as pyo
 import sympy as sp
 
 from ocframe.protocols import Option, Plugin
+from ocframe.spline import interval_of
 from ocframe.transcription import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory
 
 
@@ -131,7 +132,7 @@ def build(ctx, opts):
                 keep.append(t)
         extra = np.asarray(keep)
     vt = np.concatenate([tq, extra])
-    elem = np.clip(np.searchsorted(ends, vt, side="right") - 1, 0, N - 1)
+    elem = interval_of(ends, vt)
     s = (vt - ends[elem]) / h[elem]
     lag, integ, slope = _basis(s)
     V = len(vt)

@@ -66,6 +66,7 @@ class Family:
     has_hessian: bool = True
     source: str = field(default="", repr=False)
     _module: object = field(default=None, repr=False)
+    _native: object = field(default=None, repr=False)  # the same functions compiled to C (ctypes), or None
 
     # -- argument handling
     def _args(self, z, p, lam=None):
@@ -104,22 +105,30 @@ class Family:
         out = np.empty((n,) + shape)
         zt = np.ascontiguousarray(np.moveaxis(z, -1, 0))
         pt = np.moveaxis(p, -1, 0)
-        if lam is None:
-            fn(zt, pt, out)
+        native = None if self._native is None else getattr(self._native, fn)
+        if native is not None:  # C wants every argument whole and contiguous, (component, point)
+            def whole(a):  # (..., c) -> (c, *shape), contiguous
+                a = np.moveaxis(a.reshape((1,) * (len(shape) + 1 - a.ndim) + a.shape), -1, 0)
+                return np.ascontiguousarray(np.broadcast_to(a, a.shape[:1] + shape))
+
+            args = [whole(z)] + ([] if lam is None else [whole(lam)]) + [whole(p)]
+            native(int(np.prod(shape, dtype=np.int64)), *(a.ctypes.data for a in args), out.ctypes.data)
+        elif lam is None:
+            getattr(self._module, fn)(zt, pt, out)
         else:
-            fn(zt, np.ascontiguousarray(np.moveaxis(lam, -1, 0)), pt, out)
+            getattr(self._module, fn)(zt, np.ascontiguousarray(np.moveaxis(lam, -1, 0)), pt, out)
         return np.ascontiguousarray(np.moveaxis(out, 0, -1))
 
     def value(self, z, p=None) -> np.ndarray:
-        return self._call(self._module.value, self.n_out, z, p)
+        return self._call("value", self.n_out, z, p)
 
     def jacobian(self, z, p=None) -> np.ndarray:
-        return self._call(self._module.jacobian, len(self.jac_rows), z, p)
+        return self._call("jacobian", len(self.jac_rows), z, p)
 
     def hessian(self, z, lam, p=None) -> np.ndarray:
         if not self.has_hessian:
             raise OcframeError(f"family '{self.name}' was compiled with hessian=False; recompile with hessian=True")
-        return self._call(self._module.hessian, len(self.hess_rows), z, p, lam)
+        return self._call("hessian", len(self.hess_rows), z, p, lam)
 
     def jacobian_dense(self, z, p=None) -> np.ndarray:
         vals = self.jacobian(z, p)
@@ -260,8 +269,105 @@ def _load_or_build(key: str, path: Path, build_source: Callable[[], str]) -> Fam
         if mod is None:  # unwritable cache dir: still work, from memory
             mod = _exec_source(source, key)
     fam = _family_from_module(mod, source)
+    if mod.__dict__.get("__file__"):  # a cached file: its C twin sits beside it
+        object.__setattr__(fam, "_native", _native(path, mod))
     _MEMO[key] = fam
     return fam
+
+
+# ------------------------------------------------------------------------------------ native code
+# The generated functions are straight-line code over arrays of points; NumPy pays its per-call
+# overhead (a few microseconds) on every one of their thousands of operations whatever the number
+# of points. The same lines compiled as a C loop over points run 9-10 times faster (measured on
+# the handstand's contact family, 201 points: Jacobian 1.4 ms against 13 ms, gcc -O0), and -O0
+# compiles the largest family in about a second where -O1 took 9 s for a 20 % faster code.
+# OCFRAME_NATIVE=0, no C compiler, or a failed build: the NumPy functions, as before.
+
+_C_FN = {"arcsin": "asin", "arccos": "acos", "arctan": "atan", "abs": "fabs", "sign": "_sgn"}
+
+
+def c_source(py_source: str) -> str:
+    """The C twin of a generated module: each of its functions as a loop over P points of the same
+    assignments, on component-major arrays (input k of point i at z[k * P + i])."""
+    import re
+
+    lines = ["#include <math.h>", "static double _sgn(double x) { return (x > 0) - (x < 0); }"]
+    fn = None
+    for line in py_source.splitlines():
+        head = re.match(r"def (value|jacobian|hessian)\(", line)
+        if head:
+            if fn:
+                lines.append("}}")
+            fn = head.group(1)
+            lam = "const double *lam, " if fn == "hessian" else ""
+            lines.append(f"void {fn}(long P, const double *z, {lam}const double *p, double *out) {{\n"
+                         "for (long i = 0; i < P; i++) {")
+            continue
+        text = line.strip()
+        if fn is None or not line.startswith("    ") or not text:
+            continue
+        if text.startswith("raise"):  # compiled with hessian=False
+            lines.append("return;")
+            continue
+        lhs, rhs = text.split(" = ", 1)
+        rhs = re.sub(r"\b(z|p|lam)\[(\d+)\]", r"\1[\2 * P + i]", rhs)
+        rhs = re.sub(r"(\w+)\*\*(-?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)", r"pow(\1, \2)", rhs)
+        rhs = re.sub(r"\b(arcsin|arccos|arctan|abs|sign)\(", lambda m: _C_FN[m.group(1)] + "(", rhs)
+        out = re.fullmatch(r"out\[(\d+)\]", lhs)
+        lines.append(f"out[{out.group(1)} * P + i] = {rhs};" if out else f"const double {lhs} = {rhs};")
+    lines.append("}}")
+    return "\n".join(lines) + "\n"
+
+
+def _compiler():
+    import shutil
+
+    if os.environ.get("OCFRAME_NATIVE", "1") == "0":
+        return None
+    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+
+
+def _native(path: Path, mod):
+    """ctypes handles of the module's functions compiled to C (built once beside the .py), or None."""
+    import ctypes
+    import subprocess
+
+    cc = _compiler()
+    if cc is None:
+        return None
+    lib = path.with_suffix(".so")
+    try:
+        if not lib.is_file():
+            src = path.with_suffix(".c")
+            _write_atomic(src, c_source(path.read_text()))
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".so.tmp")
+            os.close(fd)
+            try:
+                subprocess.run([cc, "-O0", "-shared", "-fPIC", "-o", tmp, str(src), "-lm"],
+                               check=True, capture_output=True, timeout=300)
+                os.replace(tmp, lib)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        handle = ctypes.CDLL(str(lib))
+    except (OSError, subprocess.SubprocessError) as exc:
+        import warnings
+
+        detail = getattr(exc, "stderr", b"") or b""
+        warnings.warn(f"ocframe: family {mod.NAME!r} runs on NumPy, not compiled C ({cc} failed: "
+                      f"{detail.decode(errors='replace')[:300] or exc}); set OCFRAME_NATIVE=0 to skip the attempt",
+                      RuntimeWarning, stacklevel=2)
+        return None
+    import types
+
+    fns = types.SimpleNamespace()
+    for name in ("value", "jacobian", "hessian"):
+        f = getattr(handle, name)
+        f.restype = None
+        f.argtypes = [ctypes.c_long] + [ctypes.c_void_p] * (4 if name == "hessian" else 3)
+        setattr(fns, name, f)
+    fns.handle = handle
+    return fns
 
 
 def _exec_source(source: str, key: str):

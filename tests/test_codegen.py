@@ -1,7 +1,12 @@
 """ocframe._codegen: values, exact derivatives against finite differences, broadcasting, cache."""
+from dataclasses import fields
+
 import numpy as np
 import pytest
 import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from ocframe import _codegen
 from ocframe._codegen import compile_family, family_key
@@ -198,3 +203,35 @@ def test_tree_digest_equal_exactly_when_srepr_is():
         assert _codegen._tree_digest([e1, e2]) != _codegen._tree_digest([e2, e1]) or same
 
     check()
+
+
+EVERY_FUNCTION = [sp.sin(x) * y**3, sp.Abs(x) * sp.sign(y - a), sp.sqrt(x * x + 1), 1 / (x + 3), x**-2,
+                  sp.atan(x) * sp.asin(y / 2) * sp.acos(y / 3), (x * x + 1)**sp.Rational(3, 2),
+                  sp.exp(x) * sp.log(y + 1), sp.tanh(x) * sp.cosh(y) * sp.sinh(x) * sp.tan(y), a * x * y]
+
+
+@settings(max_examples=40, deadline=None)
+@given(z=arrays(float, (7, 2), elements=st.floats(0.05, 0.95)), par=st.floats(-2, 2),
+       lam=arrays(float, (7, len(EVERY_FUNCTION)), elements=st.floats(-3, 3)))
+def test_compiled_c_equals_numpy(z, par, lam):
+    """The C twin of a generated module (every operation the generator emits) gives the NumPy
+    functions' values, Jacobian and Hessian at any points, to rounding."""
+    fam = compile_family("test-native", EVERY_FUNCTION, [x, y], [a])
+    if fam._native is None:
+        pytest.skip("no C compiler here: the NumPy functions are all there is")
+    p = np.array([par])
+    got = fam.value(z, p), fam.jacobian(z, p), fam.hessian(z, lam, p)
+    numpy_only = _codegen.Family(**{f.name: getattr(fam, f.name) for f in fields(fam) if f.name != "_native"})
+    want = numpy_only.value(z, p), numpy_only.jacobian(z, p), numpy_only.hessian(z, lam, p)
+    for g, w_ in zip(got, want):
+        assert np.allclose(g, w_, rtol=1e-12, atol=1e-12)
+
+
+def test_a_failed_c_build_falls_back_to_numpy_with_a_warning(tmp_path, monkeypatch):
+    monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # a "compiler" that fails
+    monkeypatch.setattr(_codegen, "_MEMO", {})
+    with pytest.warns(RuntimeWarning, match="runs on NumPy"):
+        fam = compile_family("test-nocc", [x * y + 1], [x, y])
+    assert fam._native is None
+    assert fam.value(np.array([2.0, 3.0]))[0] == 7.0

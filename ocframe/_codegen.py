@@ -102,22 +102,32 @@ class Family:
     # columns made every NumPy operation slower.
     def _call(self, fn, n, z, p, lam=None):
         z, p, lam, shape = self._args(z, p, lam)
+        if self._native is not None:
+            return self._call_native(getattr(self._native, fn), n, z, p, lam, shape)
         out = np.empty((n,) + shape)
         zt = np.ascontiguousarray(np.moveaxis(z, -1, 0))
         pt = np.moveaxis(p, -1, 0)
-        native = None if self._native is None else getattr(self._native, fn)
-        if native is not None:  # C wants every argument whole and contiguous, (component, point)
-            def whole(a):  # (..., c) -> (c, *shape), contiguous
-                a = np.moveaxis(a.reshape((1,) * (len(shape) + 1 - a.ndim) + a.shape), -1, 0)
-                return np.ascontiguousarray(np.broadcast_to(a, a.shape[:1] + shape))
-
-            args = [whole(z)] + ([] if lam is None else [whole(lam)]) + [whole(p)]
-            native(int(np.prod(shape, dtype=np.int64)), *(a.ctypes.data for a in args), out.ctypes.data)
-        elif lam is None:
+        if lam is None:
             getattr(self._module, fn)(zt, pt, out)
         else:
             getattr(self._module, fn)(zt, np.ascontiguousarray(np.moveaxis(lam, -1, 0)), pt, out)
         return np.ascontiguousarray(np.moveaxis(out, 0, -1))
+
+    @staticmethod
+    def _call_native(fn, n, z, p, lam, shape):
+        """The C twin works point-major, each argument with its own row stride: 0 for a vector
+        shared by every point (the parameters of a whole family), so nothing is copied."""
+        def rows(a):
+            if a.ndim == 1:
+                return np.ascontiguousarray(a), 0
+            a = np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:]))
+            return a, a.shape[-1]
+
+        out = np.empty(shape + (n,))
+        args = [*rows(z)] + ([] if lam is None else [*rows(lam)]) + [*rows(p)]
+        fn(int(np.prod(shape, dtype=np.int64)), *(a.ctypes.data if isinstance(a, np.ndarray) else a for a in args),
+           out.ctypes.data, n)
+        return out
 
     def value(self, z, p=None) -> np.ndarray:
         return self._call("value", self.n_out, z, p)
@@ -288,7 +298,7 @@ _C_FN = {"arcsin": "asin", "arccos": "acos", "arctan": "atan", "abs": "fabs", "s
 
 def c_source(py_source: str) -> str:
     """The C twin of a generated module: each of its functions as a loop over P points of the same
-    assignments, on component-major arrays (input k of point i at z[k * P + i])."""
+    assignments, on point-major arrays with row strides (input k of point i at z[i * sz + k])."""
     import re
 
     lines = ["#include <math.h>", "static double _sgn(double x) { return (x > 0) - (x < 0); }"]
@@ -299,9 +309,9 @@ def c_source(py_source: str) -> str:
             if fn:
                 lines.append("}}")
             fn = head.group(1)
-            lam = "const double *lam, " if fn == "hessian" else ""
-            lines.append(f"void {fn}(long P, const double *z, {lam}const double *p, double *out) {{\n"
-                         "for (long i = 0; i < P; i++) {")
+            lam = "const double *lam, long sl, " if fn == "hessian" else ""
+            lines.append(f"void {fn}(long P, const double *z, long sz, {lam}const double *p, long sp, "
+                         "double *out, long so) {\nfor (long i = 0; i < P; i++) {")
             continue
         text = line.strip()
         if fn is None or not line.startswith("    ") or not text:
@@ -310,11 +320,11 @@ def c_source(py_source: str) -> str:
             lines.append("return;")
             continue
         lhs, rhs = text.split(" = ", 1)
-        rhs = re.sub(r"\b(z|p|lam)\[(\d+)\]", r"\1[\2 * P + i]", rhs)
+        rhs = re.sub(r"\b(z|p|lam)\[(\d+)\]", lambda m: f"{m[1]}[i * s{m[1][0]} + {m[2]}]", rhs)
         rhs = re.sub(r"(\w+)\*\*(-?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)", r"pow(\1, \2)", rhs)
         rhs = re.sub(r"\b(arcsin|arccos|arctan|abs|sign)\(", lambda m: _C_FN[m.group(1)] + "(", rhs)
         out = re.fullmatch(r"out\[(\d+)\]", lhs)
-        lines.append(f"out[{out.group(1)} * P + i] = {rhs};" if out else f"const double {lhs} = {rhs};")
+        lines.append(f"out[i * so + {out.group(1)}] = {rhs};" if out else f"const double {lhs} = {rhs};")
     lines.append("}}")
     return "\n".join(lines) + "\n"
 
@@ -364,7 +374,7 @@ def _native(path: Path, mod):
     for name in ("value", "jacobian", "hessian"):
         f = getattr(handle, name)
         f.restype = None
-        f.argtypes = [ctypes.c_long] + [ctypes.c_void_p] * (4 if name == "hessian" else 3)
+        f.argtypes = [ctypes.c_long] + [ctypes.c_void_p, ctypes.c_long] * (4 if name == "hessian" else 3)
         setattr(fns, name, f)
     fns.handle = handle
     return fns

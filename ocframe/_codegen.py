@@ -290,7 +290,7 @@ def _load_or_build(key: str, path: Path, build_source: Callable[[], str]) -> Fam
 # overhead (a few microseconds) on every one of their thousands of operations whatever the number
 # of points. The same lines compiled as a C loop over points run 9-10 times faster (measured on
 # the handstand's contact family, 201 points: Jacobian 1.4 ms against 13 ms, gcc -O0), and -O0
-# compiles the largest family in about a second where -O1 took 9 s for a 20 % faster code.
+# compiles the largest family in about a second where -O1 took 9 s for code 25-45 % faster.
 # OCFRAME_NATIVE=0, no C compiler, or a failed build: the NumPy functions, as before.
 
 _C_FN = {"arcsin": "asin", "arccos": "acos", "arctan": "atan", "abs": "fabs", "sign": "_sgn"}
@@ -359,7 +359,11 @@ def _native(path: Path, mod):
             finally:
                 if os.path.exists(tmp):
                     os.unlink(tmp)
-        handle = ctypes.CDLL(str(lib))
+        try:
+            handle = ctypes.CDLL(str(lib))
+        except OSError:
+            lib.unlink(missing_ok=True)  # a damaged library: the next process builds it again
+            raise
     except (OSError, subprocess.SubprocessError) as exc:
         import warnings
 

@@ -521,6 +521,14 @@ class Model:
     def sym_point(self, name: str):
         """(pos, vel, acc), each a SymPy Matrix (2, 1), of a named point, 'com', 'com:<link>',
         'proximal:<link>' or 'distal:<link>'."""
+        # Kept per model: every build of a dense solve asks again for the same points (the
+        # handstand's clearance and point constraints: 15 derivations, about 0.4 s a build).
+        memo = self.__dict__.setdefault("_sym_points", {})
+        if name not in memo:
+            memo[name] = self._derive_point(name)
+        return tuple(v.copy() for v in memo[name])  # copies: a caller may edit its matrices
+
+    def _derive_point(self, name: str):
         dyn = self.dyn
         if name in self._points:
             p = self._points[name]

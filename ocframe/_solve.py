@@ -396,8 +396,12 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         if problem.hold is not None:
             history[-1]["held_pieces"] = {f: len(v) for f, v in problem.hold.items()}
         hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
+        # Held on the whole grid, the optimum stays one when more rows come within the margin of
+        # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point. Measured
+        # (mumps_pivtol = 1e-4 on the constrained handstand): such a round took 21 iterations for nothing.
+        clean = not times and float(np.max(sol._violation_rows[1], initial=0.0)) <= tol
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
-        if (not times and hold == problem.hold) or sol.status not in (0, 1):
+        if (not times and hold == problem.hold) or clean or sol.status not in (0, 1):
             break
         problem.hold = hold
         added = sorted(added + times)

@@ -456,6 +456,7 @@ class Model:
         self.hash = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
         self._dyn: _Dynamics | None = None
         self._families: dict = {}
+        self._sym_points: dict = {}  # name -> sym_point's (pos, vel, acc), derived once
 
     def __repr__(self):
         return f"Model({self.name!r}, n_dof={self.n_dof}, links={self.link_names})"
@@ -523,10 +524,9 @@ class Model:
         'proximal:<link>' or 'distal:<link>'."""
         # Kept per model: every build of a dense solve asks again for the same points (the
         # handstand's clearance and point constraints: 15 derivations, about 0.4 s a build).
-        memo = self.__dict__.setdefault("_sym_points", {})
-        if name not in memo:
-            memo[name] = self._derive_point(name)
-        return tuple(v.copy() for v in memo[name])  # copies: a caller may edit its matrices
+        if name not in self._sym_points:
+            self._sym_points[name] = self._derive_point(name)
+        return tuple(v.copy() for v in self._sym_points[name])  # copies: a caller may edit its matrices
 
     def _derive_point(self, name: str):
         dyn = self.dyn

@@ -399,9 +399,8 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         # Held on the whole grid, the optimum stays one when more rows come within the margin of
         # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point. Measured
         # (mumps_pivtol = 1e-4 on the constrained handstand): such a round took 21 iterations for nothing.
-        clean = not times and float(np.max(sol._violation_rows[1], initial=0.0)) <= tol
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
-        if (not times and hold == problem.hold) or clean or sol.status not in (0, 1):
+        if (not times and (hold == problem.hold or not sol._violating_times(tol))) or sol.status not in (0, 1):
             break
         problem.hold = hold
         added = sorted(added + times)

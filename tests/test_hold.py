@@ -88,13 +88,13 @@ def test_torques_only_the_dynamics_read_are_dropped_and_set_by_inverse_dynamics(
 class _FakeRound:
     """What _refine reads of a solved round: its grid violations and slacks per family."""
 
-    def __init__(self, t, rel, slack, status=0):
+    def __init__(self, t, rel, slack):
         from ocframe._solve import Solution
 
         self._violation_rows = (t, rel)
         self._family_rows = {"c3_joint_range.q": (rel, slack)}
         self._violating_times = Solution._violating_times.__get__(self)
-        self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, status, "ok"
+        self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, 0, "ok"
         self.violations = {"c3_joint_range.q": {"relative": float(rel.max())}}
         self.iterations, self.wall_time_s, self.eval_time_s, self.extra = 10, 0.0, 0.0, {}
 
@@ -114,20 +114,18 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
     slack = np.ones_like(t)
     slack[(t > 0.55) & (t < 0.6)] = 0.01  # runs near its bound on subinterval 5, not held yet
     rel = np.zeros_like(t)
-    added = []
     if violated_at_a_point:
         rel[t == 0.556] = 1e-3
-        added = [0.556]
-        p.parameterization.options["extra_times"] = added
+        p.parameterization.options["extra_times"] = [0.556]
     p.hold = {"c3_joint_range.q": [2, 3]}
-    calls = []
-    monkeypatch.setattr(S, "build", lambda problem, guess=None: calls.append("build") or SimpleBuilt())
-    monkeypatch.setattr(S, "solve_built", lambda built, progress=None, warm=None: calls.append("solve")
-                        or _FakeRound(t, np.zeros_like(t), np.ones_like(t)))
 
     class SimpleBuilt:
         transcription = type("Tr", (), {"times": np.zeros(100)})()
 
+    calls = []
+    monkeypatch.setattr(S, "build", lambda problem, guess=None: calls.append("build") or SimpleBuilt())
+    monkeypatch.setattr(S, "solve_built", lambda built, progress=None, warm=None: calls.append("solve")
+                        or _FakeRound(t, np.zeros_like(t), np.ones_like(t)))
     out = S._refine(p, SimpleBuilt(), _FakeRound(t, rel, slack), None)
     assert ("solve" in calls) == resolves
     assert len(out.extra["refinement"]) == (2 if resolves else 1)

@@ -107,25 +107,29 @@ def test_bad_records(tmp_path, csv_text, extra, words):
         assert w in msg, (w, msg)
 
 
-@pytest.fixture(scope="module")
-def truth():
-    return _record_module().truth()
-
-
-def test_record_file_is_what_its_script_makes(truth):
-    """The committed record is the script's: the optimum it names, sampled and noised as it says."""
+def test_record_file_is_what_its_script_makes():
+    """The committed record is the script's: its committed truth sampled and noised as it says
+    (the noise is NumPy's seeded generator, the same on every machine)."""
     mod = _record_module()
     data = np.genfromtxt(HANDSTAND / "tracking-record.csv", delimiter=",", names=True)
-    header, table = mod.record(truth)
+    header, table = mod.record(mod.truth())
     assert list(data.dtype.names) == header
-    assert np.allclose(np.column_stack([data[n] for n in header]), table, atol=1e-4)
+    assert np.allclose(np.column_stack([data[n] for n in header]), table, rtol=0, atol=1e-6)
+    # and the truth is a movement, smooth: per joint, the rms of its second differences is a
+    # fraction of the noise's own (sqrt(6) sd, 0.021 rad), and the record departs from it by the noise
+    truth = mod.truth()
+    rec = np.column_stack([data[f"q_{j}"] for j in truth.joint_names])
+    rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0))  # noqa: E731
+    sd = math.radians(mod.NOISE_DEG)
+    assert np.all(rms(np.diff(truth.q, 2, axis=0)) < 0.5 * math.sqrt(6) * sd)
+    assert np.all(np.abs(rms(rec - truth.q) / sd - 1) < 0.1)
 
 
 @pytest.fixture(scope="module")
-def truth_and_tracked(truth):
+def truth_and_tracked():
     mod = _record_module()
     tracked = ocframe.solve(HANDSTAND / "tracking.toml")
-    return mod, truth, tracked
+    return mod, mod.truth(), tracked
 
 
 def test_tracking_recovers_the_movement_within_the_noise(truth_and_tracked):
@@ -133,7 +137,7 @@ def test_tracking_recovers_the_movement_within_the_noise(truth_and_tracked):
     its joint angles within a fraction of the noise, not merely within the noise."""
     mod, truth, tracked = truth_and_tracked
     assert tracked.success
-    grid = np.linspace(0, truth.duration, 501)
+    grid = truth.t  # the truth's own samples: no interpolation error
     err = np.asarray(tracked.trajectory(grid)["q"]) - np.asarray(truth.trajectory(grid)["q"])
     rms = np.sqrt(np.mean(err ** 2, axis=0))
     sd = math.radians(mod.NOISE_DEG)

@@ -6,6 +6,7 @@ The problem's ``[guess]`` table (all keys optional)::
     final = [...]                      # posture at t = T
     postures = [ { t = 0.5, q = { deg = [...] } } ]   # more postures, piecewise-linear in time
     from = "results/free-a1"           # a saved solution directory (relative to the problem file)
+    from = "record.csv"                # or a CSV of a movement: column t (s), q_<joint> for every joint
 
 or a Solution object passed to ``solve(..., guess=solution)`` (continuation). With no guess, every
 joint stays at zero.
@@ -53,6 +54,8 @@ def guess_trajectory(ctx):
         path = Path(g["from"])
         if not path.is_absolute():
             path = Path(getattr(ctx, "problem_dir", ".")) / path
+        if path.suffix.lower() == ".csv":
+            return _from_csv(path, ctx.model.joint_names, T)
         return _from_solution(Solution.load(path), T)
     knots_t, knots_q = [], []
     if "initial" in g:
@@ -89,5 +92,35 @@ def _from_solution(sol, T):
     def f(t):
         tr = sol.trajectory(np.clip(np.atleast_1d(t) * scale, 0, sol.duration))
         return np.asarray(tr["q"]), np.asarray(tr["qd"]) * scale, np.asarray(tr["qdd"]) * scale**2
+
+    return f
+
+
+def _from_csv(path, joints, T):
+    """A movement from a CSV (a record, a trajectory.csv): q_<joint> against t, piecewise linear,
+    its times scaled onto [0, T]; q' and q'' by finite differences of the samples."""
+    where = f"[guess] from: {path}"
+    if not path.is_file():
+        raise OcframeError(f"{where} does not exist; give a saved solution directory or a CSV of the movement")
+    try:
+        raw = np.genfromtxt(path, delimiter=",", names=True)
+    except ValueError as exc:
+        raise OcframeError(f"{where}: not a CSV with a header line ({exc})") from None
+    names = raw.dtype.names or ()
+    missing = [c for c in ["t"] + [f"q_{j}" for j in joints] if c not in names]
+    if missing:
+        raise OcframeError(f"{where}: no column {missing[0]!r}; the guess needs t (s) and q_<joint> "
+                           f"(rad) for every joint ({', '.join(joints)})")
+    t = np.atleast_1d(raw["t"]).astype(float)
+    q = np.column_stack([np.atleast_1d(raw[f"q_{j}"]) for j in joints]).astype(float)
+    if len(t) < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0) or not np.all(np.isfinite(q)):
+        raise OcframeError(f"{where}: expected at least two rows of finite numbers with increasing t")
+    s = (t - t[0]) * (T / (t[-1] - t[0]))
+    qd = np.gradient(q, s, axis=0)
+    qdd = np.gradient(qd, s, axis=0)
+
+    def f(x):
+        x = np.atleast_1d(np.asarray(x, float))
+        return tuple(np.stack([np.interp(x, s, a[:, j]) for j in range(a.shape[1])], -1) for a in (q, qd, qdd))
 
     return f

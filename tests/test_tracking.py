@@ -188,3 +188,35 @@ def test_alpha_of_the_record_is_recovered_on_the_documented_grid(tmp_path):
     rows = _alpha_module().distances(_sweep(tmp_path, grid, True), HANDSTAND / "tracking-record.csv")
     assert len(rows) == len(grid) and all(r[2] for r in rows)
     assert _alpha_module().closest(rows)[0] == rec.ALPHA, rows
+
+
+def _pendulum_guess_problem(tmp_path, csv_text):
+    p = _pendulum_problem(tmp_path, "t,q_swing\n0,-1.5\n1.5,-1.5\n")
+    (tmp_path / "start.csv").write_text(csv_text)
+    p.write_text(p.read_text().replace("[guess]\ninitial = [-1.5]\nfinal = [-1.5]", '[guess]\nfrom = "start.csv"'))
+    return p
+
+
+def test_guess_from_a_recorded_movement(tmp_path):
+    """[guess] from = a CSV (t, q_<joint>): the parameterization starts on that movement, its
+    times scaled onto the horizon (here recorded over 3 s for a 1.5 s problem)."""
+    t = np.linspace(0, 3.0, 121)
+    rows = "\n".join(f"{a:.9f},{b:.9f}" for a, b in zip(t, _swing(t / 2)))
+    built = ocframe.build(ocframe.load_problem(_pendulum_guess_problem(tmp_path, "t,q_swing\n" + rows + "\n")))
+    import pyomo.environ as pyo
+
+    tr = built.transcription
+    q0 = np.array([pyo.value(tr.model.q[p, 0]) for p in range(len(tr.times))])
+    assert np.max(np.abs(q0 - _swing(np.asarray(tr.times)))) < 1e-2
+
+
+@pytest.mark.parametrize("csv_text, words", [
+    ("t,q_elbow\n0,1\n1,1\n", ["start.csv", "no column 'q_swing'", "q_<joint>"]),
+    ("t,q_swing\n0,1\n0,1\n", ["start.csv", "increasing t"]),
+    ("t,q_swing\n0,1\n1,nan\n", ["start.csv", "finite"]),
+])
+def test_guess_from_a_bad_csv(tmp_path, csv_text, words):
+    with pytest.raises(OcframeError) as exc:
+        ocframe.build(ocframe.load_problem(_pendulum_guess_problem(tmp_path, csv_text)))
+    for w in words:
+        assert w in str(exc.value), (w, str(exc.value))

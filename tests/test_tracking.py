@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pyomo.environ as pyo
 import pytest
 import sympy as sp
 
@@ -111,13 +112,13 @@ def test_record_file_is_what_its_script_makes():
     """The committed record is the script's: its committed truth sampled and noised as it says
     (the noise is NumPy's seeded generator, the same on every machine)."""
     mod = _record_module()
+    truth = mod.truth()
     data = np.genfromtxt(HANDSTAND / "tracking-record.csv", delimiter=",", names=True)
-    header, table = mod.record(mod.truth())
+    header, table = mod.record(truth)
     assert list(data.dtype.names) == header
     assert np.allclose(np.column_stack([data[n] for n in header]), table, rtol=0, atol=1e-6)
     # and the truth is a movement, smooth: per joint, the rms of its second differences is a
     # fraction of the noise's own (sqrt(6) sd, 0.021 rad), and the record departs from it by the noise
-    truth = mod.truth()
     rec = np.column_stack([data[f"q_{j}"] for j in truth.joint_names])
     rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0))  # noqa: E731
     sd = math.radians(mod.NOISE_DEG)
@@ -203,8 +204,6 @@ def test_guess_from_a_recorded_movement(tmp_path):
     t = np.linspace(0, 3.0, 121)
     rows = "\n".join(f"{a:.9f},{b:.9f}" for a, b in zip(t, _swing(t / 2)))
     built = ocframe.build(ocframe.load_problem(_pendulum_guess_problem(tmp_path, "t,q_swing\n" + rows + "\n")))
-    import pyomo.environ as pyo
-
     tr = built.transcription
     q0 = np.array([pyo.value(tr.model.q[p, 0]) for p in range(len(tr.times))])
     assert np.max(np.abs(q0 - _swing(np.asarray(tr.times)))) < 1e-2

@@ -30,6 +30,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solve import CHILD, ROOT  # noqa: E402  (the same child solve as benchmarks/solve.py)
 
+from ocframe._problem import parse_overrides  # noqa: E402  (what `ocframe solve --set` reads)
+
 KERNELS = ["Haswell", "Sandybridge", "Nehalem", "Prescott", "Core2", "Barcelona", "Penryn", "Atom"]
 
 
@@ -44,20 +46,13 @@ def run(problem, overrides, kernel=None):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _value(text):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("problem", nargs="?", default=str(ROOT / "examples" / "handstand" / "constrained.toml"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a [parameters] value")
     ap.add_argument("--kernels", nargs="+", default=KERNELS)
     args = ap.parse_args()
-    over = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    over = parse_overrides(args.set)
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
     print(f"problem: {args.problem} {over or ''}")
     run(args.problem, {**over, "N": 2})  # fill the code cache

@@ -199,6 +199,15 @@ def test_misnamed_option_names_plugin_and_option(tmp_path, table, plugin, option
         solve(path)
 
 
+def test_bad_state_value_names_its_unit(tmp_path):
+    """The unit of initial-state's values is the one its option ``unit`` names."""
+    path = _problem_file(tmp_path, '[parameterization]\nplugin = "collocation"\n[cost]\nplugin = "sthenic"\n'
+                                   '[[constraints]]\nplugin = "initial-state"\nunit = "deg"\nqd = "fast"\n')
+    with pytest.raises(OcframeError, match=r"option 'qd': expected .* in rad/s \(deg/s with unit = \"deg\"\), "
+                                           r"given 'fast'"):
+        solve(path)
+
+
 def test_unknown_top_level_key(tmp_path):
     path = _problem_file(tmp_path, '[parameterisation]\nplugin = "collocation"\n')
     with pytest.raises(OcframeError, match=r"bad\.toml: unknown key 'parameterisation'"):

@@ -39,11 +39,16 @@ def _build(at):
     return build
 
 
+#: The values' unit follows the option ``unit`` (a floating root's root_x, root_y: m).
+_IN_UNIT = 'rad{0} (deg{0} with unit = "deg")'
+
+
 def _options(when):
     return {
-        "q": Option(None, f"joint values at {when} (number or one per joint)", unit="unit", kind="floats"),
-        "qd": Option(None, f"joint velocities at {when}", unit="unit/s", kind="floats"),
-        "qdd": Option(None, f"joint accelerations at {when}", unit="unit/s^2", kind="floats"),
+        "q": Option(None, f"joint values at {when} (number or one per joint)", unit=_IN_UNIT.format(""),
+                    kind="floats"),
+        "qd": Option(None, f"joint velocities at {when}", unit=_IN_UNIT.format("/s"), kind="floats"),
+        "qdd": Option(None, f"joint accelerations at {when}", unit=_IN_UNIT.format("/s^2"), kind="floats"),
         "q_range": Option({}, f"table joint = [lower, upper] at {when}", kind="pairs"),
         "qd_range": Option({}, f"table joint = [lower, upper] of velocities at {when}", kind="pairs"),
         "joints": Option(None, "the coordinates q, qd, qdd list values for (default: all of q, in order)",

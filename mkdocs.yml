@@ -80,3 +80,4 @@ nav:
       - ocframe.physics: api-physics.md
       - ocframe.phases: api-phases.md
       - ocframe.pmp: api-pmp.md
+      - ocframe.records: api-records.md

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import OcframeError
+from .records import read_record
 from .spline import interval_of
 
 
@@ -99,22 +100,10 @@ def _from_solution(sol, T):
 def _from_csv(path, joints, T):
     """A movement from a CSV (a record, a trajectory.csv): q_<joint> against t, piecewise linear,
     its times scaled onto [0, T]; q' and q'' by finite differences of the samples."""
-    where = f"[guess] from: {path}"
-    if not path.is_file():
-        raise OcframeError(f"{where} does not exist; give a saved solution directory or a CSV of the movement")
-    try:
-        raw = np.genfromtxt(path, delimiter=",", names=True)
-    except ValueError as exc:
-        raise OcframeError(f"{where}: not a CSV with a header line ({exc})") from None
-    names = raw.dtype.names or ()
-    missing = [c for c in ["t"] + [f"q_{j}" for j in joints] if c not in names]
-    if missing:
-        raise OcframeError(f"{where}: no column {missing[0]!r}; the guess needs t (s) and q_<joint> "
-                           f"(rad) for every joint ({', '.join(joints)})")
-    t = np.atleast_1d(raw["t"]).astype(float)
-    q = np.column_stack([np.atleast_1d(raw[f"q_{j}"]) for j in joints]).astype(float)
-    if len(t) < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0) or not np.all(np.isfinite(q)):
-        raise OcframeError(f"{where}: expected at least two rows of finite numbers with increasing t")
+    t, data = read_record(path, "t", [f"q_{j}" for j in joints], who="[guess] from", fixes={
+        "file": "give a saved solution directory or a CSV of the movement",
+        "column": f"the guess needs t (s) and q_<joint> (rad) for every joint ({', '.join(joints)})"})
+    q = np.column_stack([data[f"q_{j}"] for j in joints])
     s = (t - t[0]) * (T / (t[-1] - t[0]))
     qd = np.gradient(q, s, axis=0)
     qdd = np.gradient(qd, s, axis=0)

@@ -13,7 +13,7 @@ import sympy as sp
 
 import ocframe
 from ocframe import OcframeError
-from ocframe_std.tracking import hinge_interpolant
+from ocframe.records import hinge_interpolant
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDSTAND = ROOT / "examples" / "handstand"
@@ -211,8 +211,9 @@ def test_guess_from_a_recorded_movement(tmp_path):
 
 @pytest.mark.parametrize("csv_text, words", [
     ("t,q_elbow\n0,1\n1,1\n", ["start.csv", "no column 'q_swing'", "q_<joint>"]),
-    ("t,q_swing\n0,1\n0,1\n", ["start.csv", "increasing t"]),
-    ("t,q_swing\n0,1\n1,nan\n", ["start.csv", "finite"]),
+    ("t,q_swing\n0,1\n0,1\n", ["start.csv", "times must increase", "line 3"]),
+    ("t,q_swing\n0,1\n1,nan\n", ["start.csv", "line 3", "column 'q_swing'", "finite"]),
+    ("t,q_swing\n0,1\n", ["[guess] from", "start.csv", "1 data rows"]),
 ])
 def test_guess_from_a_bad_csv(tmp_path, csv_text, words):
     with pytest.raises(OcframeError) as exc:

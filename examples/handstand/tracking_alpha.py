@@ -18,14 +18,9 @@ from pathlib import Path
 import numpy as np
 
 import ocframe
+from ocframe.records import read_record
 
 HERE = Path(__file__).resolve().parent
-
-
-def read_record(path):
-    data = np.genfromtxt(path, delimiter=",", names=True)
-    names = [n for n in data.dtype.names if n != "t"]
-    return data["t"], {n: data[n] for n in names}
 
 
 def distance(sol, times, record):
@@ -39,7 +34,7 @@ def distance(sol, times, record):
 
 def distances(sweep_dir, record_path):
     """[(alpha, distance, success)] for every point of the sweep directory, in alpha order."""
-    times, record = read_record(record_path)
+    times, record = read_record(record_path, who="tracking_alpha")
     rows = []
     for d in sorted(Path(sweep_dir).iterdir()):
         if not (d / "solution.json").exists():

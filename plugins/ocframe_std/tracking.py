@@ -16,7 +16,6 @@ J = J_track + with_weight * J_other, the composition that docs/tracking.md sweep
 """
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
@@ -25,59 +24,7 @@ import sympy as sp
 
 from ocframe import OcframeError, load_plugin
 from ocframe.protocols import REQUIRED, Contribution, Integral, Option, Plugin, check_options
-
-
-def read_record(path: Path, time_column: str, columns=None):
-    """(times, {column: values}) of a record; every fault is one line naming file, column and fix."""
-    if not path.is_file():
-        raise OcframeError(f"tracking: file {path} does not exist; give the recorded movement's CSV "
-                           "as file = \"...\" (relative to the problem file)")
-    with path.open(newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    if len(rows) < 3:
-        raise OcframeError(f"tracking: file {path} has {max(len(rows) - 1, 0)} data rows; a record needs a "
-                           "header line and at least 2 rows of samples")
-    header = [h.strip() for h in rows[0]]
-    if time_column not in header:
-        raise OcframeError(f"tracking: file {path} has no time column {time_column!r} (its columns are "
-                           f"{', '.join(header)}); name it in the header or set time = \"<column>\"")
-    wanted = [h for h in header if h != time_column] if columns is None else list(columns)
-    for c in wanted:
-        if c not in header:
-            raise OcframeError(f"tracking: file {path} has no column {c!r} (its columns are "
-                               f"{', '.join(header)}); fix option 'columns' or the file's header")
-    data = {}
-    for c in [time_column] + wanted:
-        k = header.index(c)
-        vals = []
-        for line, row in enumerate(rows[1:], start=2):
-            cell = row[k].strip() if k < len(row) else ""
-            try:
-                v = float(cell)
-            except ValueError:
-                v = math.nan
-            if not math.isfinite(v):
-                raise OcframeError(f"tracking: file {path}, line {line}, column {c!r}: {cell!r} is not a "
-                                   "finite number; write every sample as a number (no gaps)")
-            vals.append(v)
-        data[c] = np.asarray(vals)
-    t = data.pop(time_column)
-    if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
-        raise OcframeError(f"tracking: file {path}, column {time_column!r}: times must increase, line {k + 3} "
-                           f"has {t[k + 1]:g} s after {t[k]:g} s; sort the samples and drop repeated times")
-    return t, data
-
-
-def hinge_interpolant(t_sym, times, values):
-    """The piecewise-linear interpolant of (times, values) as A + B t + sum_k c_k |t - t_k|."""
-    s = np.diff(values) / np.diff(times)  # slope of each interval
-    c = np.diff(s) / 2  # half the change of slope at each inner sample
-    inner = times[1:-1]
-    b = s[0] + c.sum()
-    a = values[0] - s[0] * times[0] - float(c @ inner)
-    return sp.Float(a) + sp.Float(b) * t_sym + sum(sp.Float(ck) * sp.Abs(t_sym - sp.Float(tk))
-                                                   for ck, tk in zip(c, inner) if ck != 0.0)
+from ocframe.records import hinge_interpolant, read_record
 
 
 def _quantities(ctx, columns, where):
@@ -116,7 +63,10 @@ def build(ctx, opts):
     path = Path(opts["file"])
     if not path.is_absolute():
         path = Path(getattr(ctx, "problem_dir", ".")) / path
-    times, data = read_record(path, opts["time"], opts["columns"])
+    times, data = read_record(path, opts["time"], opts["columns"], who="tracking", fixes={
+        "file": "give the recorded movement's CSV as file = \"...\" (relative to the problem file)",
+        "time": "name it in the header or set time = \"<column>\"",
+        "column": "fix option 'columns' or the file's header"})
     T, tol = ctx.duration, 1e-9 * max(1.0, ctx.duration)
     if times[0] > tol or times[-1] < T - tol or times[0] < -tol or times[-1] > T + tol:
         raise OcframeError(f"tracking: file {path}, column {opts['time']!r}: the samples span "

@@ -54,43 +54,74 @@ def test_floating_root_rows_are_newtons_law(floating_gymnast, z):
                                fixed.inverse_dynamics(q[3:], qd[3:], qdd[3:]), rtol=1e-10, atol=1e-8)
 
 
-class _OnFloatingBase:
-    """A fixed-root solution as a guess for the floating-base gymnast: the hand at rest at O."""
+class _Mapped:
+    """A solution of one formulation as a guess for the other: the fixed-root motion on the floating
+    base with its hand at rest at O (``drop=False``), or a floating motion without its root
+    coordinates (``drop=True``)."""
 
-    def __init__(self, sol):
-        self.sol, self.duration = sol, sol.duration
+    def __init__(self, sol, drop=False):
+        self.sol, self.duration, self.drop = sol, sol.duration, drop
 
     def trajectory(self, t):
         tr = self.sol.trajectory(t)
+        if self.drop:
+            return {k: tr[k][:, 3:] for k in ("q", "qd", "qdd")}
         zero = np.zeros((len(tr["q"]), 3))
         return {k: np.hstack([zero, tr[k]]) for k in ("q", "qd", "qdd")}
 
 
+def _at_guess(problem, guess):
+    """(J, largest row violation, largest bound violation) of the problem's NLP at the point that
+    building it from ``guess`` lays out (the torques and contact forces from the motion)."""
+    from ocframe._nlp import OcframeNLP
+    from ocframe._solve import build
+
+    nlp = OcframeNLP(build(problem, guess).transcription.model)
+    x = nlp.init_primals()
+    nlp.set_primals(x)
+    c = nlp.evaluate_constraints()
+    rows = np.maximum(nlp.constraints_lb() - c, 0) + np.maximum(c - nlp.constraints_ub(), 0)
+    bounds = np.maximum(nlp.primals_lb() - x, 0) + np.maximum(x - nlp.primals_ub(), 0)
+    return nlp.evaluate_objective(), rows.max(), bounds.max(initial=0.0)
+
+
 @pytest.mark.parametrize("N", [10, 20])
 def test_floating_handstand_equals_the_fixed_root_one(N):
-    """The same problem both ways (the same --set values), from the same guess: free.toml on
-    collocation, and floating.toml whose hand the contact plugin holds at O1 and A0. The common
-    guess is the fixed-root optimum, re-solved both ways with a small initial barrier: from the
-    file's guess, Ipopt's paths through the two formulations can end in different local optima
-    of this non-convex problem (measured: N = 20, J = 1.3959 fixed, 2.1209 floating)."""
-    from ocframe._problem import load_problem
-
+    """The same problem both ways (the same --set values): free.toml on collocation, and
+    floating.toml whose hand the contact plugin holds at O1 and A0. Each optimum, carried over to
+    the other formulation (torques and contact forces laid out from the motion), is a point of the
+    other as feasible as it was and of the same J, with the floating forces equal to the fixed root's
+    reactions. Checked point for point rather than by re-solving both from one start: which local
+    optimum of this non-convex problem Ipopt's path reaches follows the BLAS rounding (measured
+    with OpenBLAS's Sandybridge kernels, N = 10: the fixed-root re-solve went from J = 0.8066 to
+    0.7929 while the floating one stayed)."""
     over = {"N": N, "alpha": 1.0, "mode": "knots"}
-    warm = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
-    start = solve(HANDSTAND / "free.toml", overrides={**over, "scheme": "collocation"})
-    pa = load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})
-    pb = load_problem(HANDSTAND / "floating.toml", over)
-    for p in (pa, pb):
-        p.solver["ipopt"] = dict(warm)
-    fixed = solve(pa, guess=start)
-    floating = solve(pb, guess=_OnFloatingBase(start))
-    assert start.success and fixed.success and floating.success
-    assert abs(floating.objective - fixed.objective) <= 1e-4 * abs(fixed.objective)
-    a, b = fixed.trajectory(), floating.trajectory()  # the saved grid
+    fixed_problem = lambda: load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})  # noqa: E731
+    floating_problem = lambda: load_problem(HANDSTAND / "floating.toml", over)  # noqa: E731
+    fixed = solve(fixed_problem())
+    assert fixed.success
+    J, rows, bounds = _at_guess(floating_problem(), _Mapped(fixed))
+    J0, rows0, _ = _at_guess(fixed_problem(), fixed)
+    assert abs(J - fixed.objective) <= 1e-9 * abs(fixed.objective) and abs(J0 - fixed.objective) <= 1e-9 * J0
+    assert rows <= max(rows0, 1e-8) * 1.01 and bounds == 0.0
+
+    pb = floating_problem()
+    pb.solver["ipopt"] = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
+    floating = solve(pb, guess=_Mapped(fixed))
+    assert floating.success  # an optimum of its own (from the other's, Ipopt may still move to another)
+    b = floating.trajectory()
+    assert np.abs(b["q"][:, :3]).max() < 1e-8  # the hand never leaves the floor
+    J, rows, bounds = _at_guess(fixed_problem(), _Mapped(floating, drop=True))
+    assert abs(J - floating.objective) <= 1e-9 * abs(floating.objective)
+    assert rows < 1e-6 and bounds == 0.0
+    # the fixed root's reactions (unilateral-contact's N_O1, N_A0, T_x) of the floating motion,
+    # read off a solve that stops at its start
+    pa = fixed_problem()
+    pa.solver["ipopt"] = {"max_iter": 0}
+    a = solve(pa, guess=_Mapped(floating, drop=True)).trajectory()
     np.testing.assert_allclose(b["F_y_O1"], a["N_O1"], atol=1e-2)
     np.testing.assert_allclose(b["F_y_A0"], a["N_A0"], atol=1e-2)
     np.testing.assert_allclose(b["F_x_O1"], a["T_x"], atol=1e-2)
-    assert np.abs(b["q"][:, :3]).max() < 1e-8  # the hand never leaves the floor
     np.testing.assert_allclose(b["tau"], a["tau"], atol=1e-2)
     assert floating.actuated_names == fixed.joint_names
 

@@ -35,7 +35,7 @@ from pyomo.core.expr.visitor import identify_variables
 
 from ._errors import OcframeError
 from ._guess import guess_trajectory
-from ._pointwise import add_constraint_family, add_integral_family
+from ._pointwise import add_constraint_family, add_integral_family, used_inputs
 from .spline import interval_of
 from .protocols import AT, Contribution, Context
 
@@ -200,10 +200,14 @@ def _initialize(var, aux, pts, symbols, ctx, tr):
             var[idx].set_value(float(init))
         return
     rows = list(init) if isinstance(init, (list, tuple, sp.MatrixBase)) else [init]
-    f = sp.lambdify(symbols, rows, "numpy")
+    # Only the symbols the expressions read: pyo.value of a spline's q(t_p) Expression walks its
+    # tree (measured: a knots-mode build of the constrained handstand 1.21 s with every symbol
+    # evaluated at every point, 0.57 s with these).
+    used = used_inputs(rows, symbols)
+    f = sp.lambdify(used, rows, "numpy")
     for i, p in enumerate(pts):
         pv = tr.point_vars(ctx, int(p))
-        vals = f(*[pyo.value(pv[s]) if s in pv else 0.0 for s in symbols])
+        vals = f(*[pyo.value(pv[s]) if s in pv else 0.0 for s in used])
         for k in range(len(aux.symbols)):
             var[i, k].set_value(float(vals[k]))
 

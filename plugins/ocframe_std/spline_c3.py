@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyomo.environ as pyo
+from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 
 from ocframe import spline as _spline
 from ocframe.transcription import Transcription, add_pointwise_variables, guess_trajectory
@@ -81,12 +82,16 @@ def build(ctx, opts):
         m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
             float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
     add_pointwise_variables(m, P, ctx, names=("tau",))
+    coef = [[m.coef[j, k] for k in range(nb)] for j in range(n)]
     for d, name in enumerate(("q", "qd", "qdd", "qddd")):
         Bd = basis[d]
+        nz = [np.nonzero(np.abs(Bd[p]) > 1e-15)[0].tolist() for p in range(P)]
+        val = [[float(Bd[p, k]) for k in nz[p]] for p in range(P)]
 
-        def rule(_, p, j, Bd=Bd):
-            nz = np.nonzero(np.abs(Bd[p]) > 1e-15)[0]
-            return sum(float(Bd[p, k]) * m.coef[j, k] for k in nz)
+        # The LinearExpression that sum(c * coef) would build, built directly (measured: a dense
+        # build of the constrained handstand spent 0.41 s in these Expressions, then 0.1 s).
+        def rule(_, p, j, nz=nz, val=val):
+            return LinearExpression([MonomialTermExpression((c, coef[j][k])) for c, k in zip(val[p], nz[p])])
 
         m.add_component(name, pyo.Expression(range(P), range(n), rule=rule))
 

@@ -6,7 +6,9 @@ a fresh subprocess after one warm-up solve has filled the code cache, so the fig
 time, not SymPy derivation time; "total s" is the whole ``solve()`` call (model builds included).
 ``--mode dense`` times the dense-mode solves instead (exact Hessian; knots-mode start and
 refinement rounds included, the rounds listed) beside their knots-mode start, which is the same
-problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's. ``--skills`` times
+problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's, "x cpu" the
+same ratio of CPU times (steadier on a shared or virtual machine, whose wall times also count other
+loads). ``--skills`` times
 the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 ``--phases`` times the multi-phase skills on their files' defaults: the back tuck and the flyaway
@@ -42,7 +44,7 @@ t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
 total = time.perf_counter() - t0
 print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
-                  "wall": sol.wall_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
+                  "wall": sol.wall_time_s, "cpu": sol.cpu_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
                   "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
                   "rounds": sol.extra.get("refinement", []), "start": sol.extra.get("dense_start"),
                   "violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
@@ -112,21 +114,23 @@ def main():
     for problem in HANDSTANDS:  # fill the code cache
         run(1.0, 2, "exact", problem=problem)
     print(f"{'problem':>12} {'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} "
-          f"{'build s':>7} {'total s':>7} {'J':>8} {'J_s':>8} {'J_e':>8} {'viol':>7}"
-          + (f" {'x knots':>7}" if args.mode == "dense" else ""))
+          f"{'build s':>7} {'total s':>7} {'J':>8} {'J_s':>8} {'J_e':>8} {'viol':>7} {'cpu s':>7}"
+          + (f" {'x knots':>7} {'x cpu':>6}" if args.mode == "dense" else ""))
     for problem in HANDSTANDS:
         for alpha in (1.0, 0.01):
             for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
                 r = run(alpha, args.N, hessian, args.mode, problem=problem)
                 status = "optimal" if r["success"] else r["status"][:10]
                 start = r["start"] or {}
-                ratio = f" {r['wall'] / start['wall_time_s']:>7.2f}" if start.get("wall_time_s") else ""
+                ratio = (f" {r['wall'] / start['wall_time_s']:>7.2f} {r['cpu'] / start['cpu_time_s']:>6.2f}"
+                         if start.get("wall_time_s") and start.get("cpu_time_s") else "")
                 print(f"{problem.stem:>12} {alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} "
                       f"{r['wall']:>7.2f} {r['eval']:>7.2f} {r['build']:>7.2f} {r['total']:>7.2f} {r['J']:>8.4g} "
-                      f"{r['J_s']:>8.4g} {r['J_e']:>8.4g} {r['violation']:>7.1e}{ratio}", flush=True)
+                      f"{r['J_s']:>8.4g} {r['J_e']:>8.4g} {r['violation']:>7.1e} {r['cpu']:>7.2f}{ratio}", flush=True)
                 if args.mode == "dense":
                     print(f"{'':>12} knots-mode start: {start.get('iterations', '-')} it, "
-                          f"{start.get('wall_time_s', float('nan')):.2f} s, J {start.get('J', float('nan')):.4g}; "
+                          f"{start.get('wall_time_s', float('nan')):.2f} s ({start.get('cpu_time_s', float('nan')):.2f} s CPU), "
+                          f"J {start.get('J', float('nan')):.4g}; "
                           f"rounds (added points, iterations): "
                           f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}", flush=True)
 

@@ -60,7 +60,8 @@ def _print_solution(sol, out):
               "are those of its last iterate")
     elif not sol.success:
         print("  NOT AN OPTIMUM: the numbers below are those of Ipopt's last iterate")
-    print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s (evaluations {sol.eval_time_s:.2f} s, "
+    print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s, CPU {sol.cpu_time_s:.2f} s "
+          f"(evaluations {sol.eval_time_s:.2f} s, "
           f"build {sol.build_time_s:.2f} s)")
     if sol.phases:
         print(f"  {'duration':<16} {sol.duration:.6g} s in {len(sol.phases)} phases")

@@ -227,6 +227,7 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     sol = _refine(problem, built, sol, progress, base_iterations=start.iterations)
     sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
                                 "iterations": start.iterations, "wall_time_s": start.wall_time_s,
+                                "cpu_time_s": start.cpu_time_s,
                                 "used": start.status in (0, 1)}
     return _refine_mesh(problem, sol, progress)
 
@@ -307,6 +308,7 @@ def _count_earlier(sol, earlier):
     """A solve continued from ``earlier`` reports the iterations and times of both."""
     sol.iterations += earlier.iterations
     sol.wall_time_s += earlier.wall_time_s
+    sol.cpu_time_s += earlier.cpu_time_s
     sol.eval_time_s += earlier.eval_time_s
 
 
@@ -559,7 +561,7 @@ def run_ipopt(model, problem, progress=None, start=None):
         except (TypeError, ValueError) as exc:
             raise OcframeError(f"{problem.path.name}: [solver.ipopt] {key} = {value!r}: "
                                f"Ipopt rejects it ({exc})") from None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     nlp.eval_time = 0.0
     with stop:
         if point is None:
@@ -567,6 +569,9 @@ def run_ipopt(model, problem, progress=None, start=None):
         else:
             x, info = cy.solve(point[0], lagrange=point[1], zl=point[2], zu=point[3])
     wall = time.perf_counter() - t0
+    # CPU time beside the wall time: on a shared or virtual machine the wall time also counts what
+    # other loads and the host take (measured here: the same 441 iterations took 29 to 55 s of wall).
+    nlp.cpu_time = time.process_time() - c0
     nlp.load_into_model(x)
     return nlp, info, wall, history, hessian, stop.hit
 
@@ -603,6 +608,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
         message="interrupted by the user" if interrupted else _status_msg(info),
         iterations=len(history) - 1 if history else 0,
         wall_time_s=wall,
+        cpu_time_s=nlp.cpu_time,
         eval_time_s=nlp.eval_time,
         build_time_s=built.build_time,
         objective=float(info["obj_val"]),
@@ -798,6 +804,7 @@ class Solution:
     multipliers: dict = field(default_factory=dict)
     actuated_names: list = field(default_factory=list)  # the columns of tau (all of q if empty)
     history: list = field(default_factory=list)
+    cpu_time_s: float = 0.0  # the process's CPU time in Ipopt (wall_time_s also counts other loads)
     costs: dict = field(default_factory=dict)
     violations: dict = field(default_factory=dict)
     initial_kinetic_energy: float = math.nan
@@ -890,6 +897,7 @@ class Solution:
             "message": self.message,
             "iterations": self.iterations,
             "wall_time_s": self.wall_time_s,
+            "cpu_time_s": self.cpu_time_s,
             "eval_time_s": self.eval_time_s,
             "build_time_s": self.build_time_s,
             "problem": self.problem,
@@ -962,13 +970,13 @@ class Solution:
     @classmethod
     def _from_saved(cls, d, rows) -> "Solution":
         """A Solution from solution.json's dict and trajectory.csv's columns (name -> array)."""
-        known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "eval_time_s",
+        known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "cpu_time_s", "eval_time_s",
                  "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
                  "initial_kinetic_energy", "violations", "joint_names", "actuated_names", "duration", "knots",
                  "multipliers", "history", "phases"}
         sol = cls(problem=d["problem"], success=d["success"], status=d["status_code"],
                   status_msg=d["status"], message=d["message"], iterations=d["iterations"],
-                  wall_time_s=d["wall_time_s"], eval_time_s=d["eval_time_s"],
+                  wall_time_s=d["wall_time_s"], cpu_time_s=d.get("cpu_time_s", 0.0), eval_time_s=d["eval_time_s"],
                   build_time_s=d["build_time_s"], objective=d["objective"], parameters=d["parameters"],
                   parameterization=d["parameterization"], hessian=d["hessian"],
                   joint_names=d["joint_names"], actuated_names=d.get("actuated_names", []),

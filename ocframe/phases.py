@@ -372,6 +372,7 @@ def _continued(new, earlier):
     _count_earlier(new, earlier)
     for part in new.phases:
         part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
+        part.cpu_time_s = new.cpu_time_s
     return new
 
 
@@ -436,7 +437,8 @@ def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
         costs["J"] = float(sum(sol.costs["J"] for sol in parts))
     total = Solution(
         problem=pp.name, success=first.success, status=first.status, status_msg=first.status_msg,
-        message=first.message, iterations=first.iterations, wall_time_s=wall, eval_time_s=nlp.eval_time,
+        message=first.message, iterations=first.iterations, wall_time_s=wall, cpu_time_s=nlp.cpu_time,
+        eval_time_s=nlp.eval_time,
         build_time_s=built.build_time, objective=costs["J"], parameters=dict(pp.parameters),
         parameterization={"phases": [sol.parameterization for sol in parts]}, hessian=hessian,
         joint_names=list(first.joint_names), actuated_names=list(first.actuated_names), duration=start,

@@ -26,7 +26,7 @@ from ocframe._sweep import run_sweep
 DATA = Path(__file__).resolve().parent / "data"
 FREE = ROOT / "examples" / "handstand" / "free.toml"
 TIMING = {"wall_s", "total_s"}  # table columns that are measured times, not results
-TIMING_KEYS = {"wall_time_s", "eval_time_s", "build_time_s"}
+TIMING_KEYS = {"wall_time_s", "cpu_time_s", "eval_time_s", "build_time_s"}
 
 
 def _write(path: Path, text: str) -> Path:

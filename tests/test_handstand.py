@@ -42,7 +42,7 @@ def test_small_grid_point_meets_the_boundary_conditions(free5):
 def test_saved_files_follow_the_spec(free5):
     sol, out = free5
     d = json.loads((out / "solution.json").read_text())
-    for key in ("status", "success", "iterations", "wall_time_s", "parameters", "J", "J_s", "J_e",
+    for key in ("status", "success", "iterations", "wall_time_s", "cpu_time_s", "parameters", "J", "J_s", "J_e",
                 "foot_hand_distance", "initial_kinetic_energy"):
         assert key in d, key
     assert d["parameters"]["alpha"] == 1.0 and d["parameters"]["N"] == 5
@@ -53,8 +53,12 @@ def test_saved_files_follow_the_spec(free5):
     assert {"N_O1", "N_A0", "T_x"} <= set(header)
     rows = (out / "trajectory.csv").read_text().splitlines()[1:]
     assert len(rows) >= 50 * 5
-    # The reported initial kinetic energy is the model's, at the saved initial state.
+    # CPU time beside the wall time: the dense solve's total counts its knots-mode start's, and a
+    # loaded solution reads it back.
     back = Solution.load(out)
+    assert 0 < d["dense_start"]["cpu_time_s"] < d["cpu_time_s"]
+    assert back.cpu_time_s == d["cpu_time_s"]
+    # The reported initial kinetic energy is the model's, at the saved initial state.
     tr = back.trajectory()
     ke = load_model(HERE / "gymnast.toml").energy(tr["q"][0], tr["qd"][0])[0]
     assert math.isclose(ke, d["initial_kinetic_energy"], rel_tol=1e-6)

@@ -96,7 +96,7 @@ class _FakeRound:
         self._violating_times = Solution._violating_times.__get__(self)
         self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, 0, "ok"
         self.violations = {"c3_joint_range.q": {"relative": float(rel.max())}}
-        self.iterations, self.wall_time_s, self.eval_time_s, self.extra = 10, 0.0, 0.0, {}
+        self.iterations, self.wall_time_s, self.cpu_time_s, self.eval_time_s, self.extra = 10, 0.0, 0.0, 0.0, {}
 
 
 @pytest.mark.parametrize("violated_at_a_point, resolves", [(False, False), (True, True)])

@@ -7,8 +7,8 @@ time, not SymPy derivation time; "total s" is the whole ``solve()`` call (model 
 ``--mode dense`` times the dense-mode solves instead (exact Hessian; knots-mode start and
 refinement rounds included, the rounds listed) beside their knots-mode start, which is the same
 problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's, "x cpu" the
-same ratio of CPU times (steadier on a shared or virtual machine, whose wall times also count other
-loads). ``--skills`` times
+same ratio of CPU times (which other processes on the machine do not inflate; a virtual machine's
+slower moments they do: compare runs made back to back). ``--skills`` times
 the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 ``--phases`` times the multi-phase skills on their files' defaults: the back tuck and the flyaway

@@ -569,8 +569,9 @@ def run_ipopt(model, problem, progress=None, start=None):
         else:
             x, info = cy.solve(point[0], lagrange=point[1], zl=point[2], zu=point[3])
     wall = time.perf_counter() - t0
-    # CPU time beside the wall time: on a shared or virtual machine the wall time also counts what
-    # other loads and the host take (measured here: the same 441 iterations took 29 to 55 s of wall).
+    # CPU time beside the wall time: the wall time also counts the time other processes on the
+    # machine (a test run, a second solve) take from this one. Neither removes a slower CPU: on a
+    # virtual machine the same 441 iterations took 32 to 44 s of CPU within minutes.
     nlp.cpu_time = time.process_time() - c0
     nlp.load_into_model(x)
     return nlp, info, wall, history, hessian, stop.hit
@@ -804,7 +805,7 @@ class Solution:
     multipliers: dict = field(default_factory=dict)
     actuated_names: list = field(default_factory=list)  # the columns of tau (all of q if empty)
     history: list = field(default_factory=list)
-    cpu_time_s: float = 0.0  # the process's CPU time in Ipopt (wall_time_s also counts other loads)
+    cpu_time_s: float = 0.0  # the process's CPU time in Ipopt (wall_time_s also counts other processes')
     costs: dict = field(default_factory=dict)
     violations: dict = field(default_factory=dict)
     initial_kinetic_energy: float = math.nan

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -209,20 +209,24 @@ def test_killed_client_resumes_without_solving_again(tmp_path):
     cmd = [sys.executable, "-m", "ocframe._cli", "sweep", str(sweep), "--out", str(out), "--scheduler", "local",
            "--workers", "2"]
     first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def saved():  # the starts saved whole: a kill during a save leaves start-<k>.tmp, which never counts
+        return {d.parent.name: d.stat().st_mtime_ns for d in out.glob("*/start-*/solution.json")
+                if re.fullmatch(r"start-\d+", d.parent.name)}
+
     deadline = time.monotonic() + 240
-    while not list(out.glob("*/start-*/solution.json")) and time.monotonic() < deadline:
+    while not saved() and time.monotonic() < deadline:
         time.sleep(0.1)
     first.kill()
     first.communicate(timeout=60)
-    done = {d.parent.name: d.stat().st_mtime_ns for d in out.glob("*/start-*/solution.json")}
+    done = saved()
     assert 1 <= len(done) < 4, done
     assert not (out / "alpha=0.01" / "solution.json").exists()
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stdout + again.stderr
     solved = [k for k in range(4) if f"start-{k} (" in again.stdout]
     assert sorted(solved + [int(n.split("-")[1]) for n in done]) == [0, 1, 2, 3], again.stdout
-    assert {d.parent.name: d.stat().st_mtime_ns for d in out.glob("*/start-*/solution.json")
-            if d.parent.name in done} == done  # not written again
+    assert {k: v for k, v in saved().items() if k in done} == done  # not written again
     assert _table(out)[0]["starts"] == "4" and _table(out)[0]["status"] == "Solve_Succeeded"
 
 

@@ -129,7 +129,8 @@ def main():
                       f"{r['J_s']:>8.4g} {r['J_e']:>8.4g} {r['violation']:>7.1e} {r['cpu']:>7.2f}{ratio}", flush=True)
                 if args.mode == "dense":
                     print(f"{'':>12} knots-mode start: {start.get('iterations', '-')} it, "
-                          f"{start.get('wall_time_s', float('nan')):.2f} s ({start.get('cpu_time_s', float('nan')):.2f} s CPU), "
+                          f"{start.get('wall_time_s', float('nan')):.2f} s "
+                          f"({start.get('cpu_time_s', float('nan')):.2f} s CPU), "
                           f"J {start.get('J', float('nan')):.4g}; "
                           f"rounds (added points, iterations): "
                           f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}", flush=True)

@@ -971,8 +971,8 @@ class Solution:
     @classmethod
     def _from_saved(cls, d, rows) -> "Solution":
         """A Solution from solution.json's dict and trajectory.csv's columns (name -> array)."""
-        known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "cpu_time_s", "eval_time_s",
-                 "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
+        known = {"status", "status_code", "success", "message", "iterations", "wall_time_s", "cpu_time_s",
+                 "eval_time_s", "build_time_s", "problem", "parameters", "parameterization", "hessian", "objective",
                  "initial_kinetic_energy", "violations", "joint_names", "actuated_names", "duration", "knots",
                  "multipliers", "history", "phases"}
         sol = cls(problem=d["problem"], success=d["success"], status=d["status_code"],

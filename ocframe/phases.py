@@ -371,8 +371,8 @@ def _continued(new, earlier):
 
     _count_earlier(new, earlier)
     for part in new.phases:
-        part.iterations, part.wall_time_s, part.eval_time_s = new.iterations, new.wall_time_s, new.eval_time_s
-        part.cpu_time_s = new.cpu_time_s
+        part.iterations, part.wall_time_s, part.cpu_time_s, part.eval_time_s = (
+            new.iterations, new.wall_time_s, new.cpu_time_s, new.eval_time_s)
     return new
 
 

@@ -88,8 +88,8 @@ def build(ctx, opts):
         nz = [np.nonzero(np.abs(Bd[p]) > 1e-15)[0].tolist() for p in range(P)]
         val = [[float(Bd[p, k]) for k in nz[p]] for p in range(P)]
 
-        # The LinearExpression that sum(c * coef) would build, built directly (measured: a dense
-        # build of the constrained handstand spent 0.41 s in these Expressions, then 0.1 s).
+        # The LinearExpression that sum(c * coef) would build, with its terms in the same order,
+        # built directly (measured, the four components at 370 points: 0.33-0.51 s, then 0.25-0.34 s).
         def rule(_, p, j, nz=nz, val=val):
             return LinearExpression([MonomialTermExpression((c, coef[j][k])) for c, k in zip(val[p], nz[p])])
 

@@ -280,11 +280,14 @@ class OcframeNLP(NLP):
         for con in model.component_objects(pyo.Constraint, active=True, sort=True):
             fd = getattr(con, "_ocframe_family", None)
             if fd is not None and self._family_intact(con, fd):
-                self._families.append((fd, _Inputs(fd, self._resolve, self._n), row))
+                inp = _Inputs(fd, self._resolve, self._n)
+                inp.held = fd.held()  # the family's rows that exist (None: all)
+                self._families.append((fd, inp, row))
                 datas.extend(con.values())
-                lb.append(fd.lower.ravel())
-                ub.append(fd.upper.ravel())
-                row += fd.lower.size
+                held = slice(None) if inp.held is None else inp.held
+                lb.append(fd.lower.ravel()[held])
+                ub.append(fd.upper.ravel()[held])
+                row += len(lb[-1])
                 continue
             for cd in con.values():
                 if not cd.active:
@@ -323,8 +326,14 @@ class OcframeNLP(NLP):
         jr, jc = [lc.row], [lc.col]
         self._jac_lin_data = lc.data
         for fd, inp, row0 in self._families:
-            r, c = inp.jac_pattern(row0)
-            jr.append(r)
+            r, c = inp.jac_pattern(0)
+            inp.jac_keep = None
+            if inp.held is not None:  # the pattern's entries of existing rows, renumbered
+                rank = np.full(fd.lower.size, -1, np.int64)
+                rank[inp.held] = np.arange(len(inp.held))
+                inp.jac_keep = rank[r] >= 0
+                r, c = rank[r[inp.jac_keep]], c[inp.jac_keep]
+            jr.append(row0 + r)
             jc.append(c)
         for r, _, _, cols in self._generic:
             jr.append(np.full(len(cols), r))
@@ -545,8 +554,10 @@ class OcframeNLP(NLP):
     def evaluate_constraints(self, out=None):
         c = self._lin @ self._x + self._lin_const
         for fd, inp, row0 in self._families:
-            vals = fd.family.value(inp.z(self._x), fd.params)
-            c[row0:row0 + vals.size] = vals.ravel()
+            vals = fd.family.value(inp.z(self._x), fd.params).ravel()
+            if inp.held is not None:
+                vals = vals[inp.held]
+            c[row0:row0 + vals.size] = vals
         if self._generic:
             self._set_pyomo()
             for r, body, _, _ in self._generic:
@@ -560,7 +571,8 @@ class OcframeNLP(NLP):
     def evaluate_jacobian(self, out=None):
         parts = [self._jac_lin_data]
         for fd, inp, _ in self._families:
-            parts.append(inp.jac_values(fd.family.jacobian(inp.z(self._x), fd.params)))
+            vals = inp.jac_values(fd.family.jacobian(inp.z(self._x), fd.params))
+            parts.append(vals if inp.jac_keep is None else vals[inp.jac_keep])
         if self._generic:
             self._set_pyomo()
             for r, body, vs, _ in self._generic:
@@ -579,7 +591,12 @@ class OcframeNLP(NLP):
         y = self._y
         for fd, inp, row0 in self._families:
             f = fd.family
-            lam = y[row0:row0 + inp.P * f.n_out].reshape(inp.P, f.n_out)
+            if inp.held is None:
+                lam = y[row0:row0 + inp.P * f.n_out].reshape(inp.P, f.n_out)
+            else:  # rows that do not exist have no multiplier
+                lam = np.zeros(inp.P * f.n_out)
+                lam[inp.held] = y[row0:row0 + len(inp.held)]
+                lam = lam.reshape(inp.P, f.n_out)
             parts.append(inp.hess_values(f.hessian(inp.z(self._x), lam, fd.params)))
         sigma = self._obj_factor * self._sense
         for coef, fd, inp in self._obj_terms:

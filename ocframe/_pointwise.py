@@ -32,7 +32,8 @@ class FamilyData:
 
     inputs[p][k] is the Pyomo VarData feeding input k of the family at its p-th point; params is
     (P, n_par); lower/upper are (P, n_out) (constraints) and weights (P,) (cost terms, where the
-    value is sum_p weights[p] * f(z_p)).
+    value is sum_p weights[p] * f(z_p)). mask (P, n_out), when not None, says which rows exist at
+    each point: the Pyomo component has ``[p, r]`` only where it is True, the NLP a row only there.
     """
 
     name: str
@@ -50,6 +51,11 @@ class FamilyData:
     exprs: list = field(default_factory=list)
     expr: object = None
     qualified_name: str = ""
+    mask: np.ndarray | None = None
+
+    def held(self):
+        """Flat indices (point-major) of the rows that exist, or None when every row does."""
+        return None if self.mask is None else np.flatnonzero(self.mask)
 
 
 _UNARY = {
@@ -151,11 +157,12 @@ def used_inputs(exprs, candidates) -> list:
 
 
 def add_constraint_family(block, name, exprs, symbols, point_vars, params, param_values,
-                          lower, upper, points, labels=()) -> FamilyData:
+                          lower, upper, points, labels=(), mask=None) -> FamilyData:
     """Place the rows ``exprs`` at every point as ``block.<name>[p, row]`` with lower/upper bounds.
 
     symbols: the candidate input symbols; point_vars(p) -> {symbol: VarData} for the p-th point;
     param_values (P, n_par). lower/upper broadcast to (P, n_rows); None or +-inf means unbounded.
+    mask (P, n_rows) bool: only these rows (a point left without any is left out).
     """
     rows = _as_rows(exprs)
     inputs = used_inputs(rows, symbols)
@@ -163,8 +170,15 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     P, m = len(points), len(rows)
     lo = np.broadcast_to(np.asarray(-np.inf if lower is None else lower, float), (P, m)).copy()
     up = np.broadcast_to(np.asarray(np.inf if upper is None else upper, float), (P, m)).copy()
-    vars_at = [[point_vars(p)[s] for s in inputs] for p in points]
     par = np.asarray(param_values, float).reshape(P, len(params))
+    if mask is not None:
+        mask = np.asarray(mask, bool).reshape(P, m)
+        some = mask.any(axis=1)
+        points, lo, up, par, mask = np.asarray(points)[some], lo[some], up[some], par[some], mask[some]
+        P = len(points)
+        if mask.all():
+            mask = None
+    vars_at = [[point_vars(p)[s] for s in inputs] for p in points]
     builder = _PyomoBuilder(rows, inputs, params)
     bodies = {}
     for i, p in enumerate(points):
@@ -172,6 +186,8 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
             bodies[i, r] = body
 
     def rule(_, i, r):
+        if mask is not None and not mask[i, r]:
+            return pyo.Constraint.Skip
         lb = None if math.isinf(lo[i, r]) else float(lo[i, r])
         ub = None if math.isinf(up[i, r]) else float(up[i, r])
         body = bodies[i, r]
@@ -182,11 +198,21 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     con = pyo.Constraint(range(P), range(m), rule=rule)
     block.add_component(name, con)
     data = FamilyData(name, fam, vars_at, par, lower=lo, upper=up, points=np.asarray(points),
-                      labels=tuple(labels), symbols=tuple(inputs))
+                      labels=tuple(labels), symbols=tuple(inputs), mask=mask)
     data.exprs = [cd.expr for cd in con.values()]
     data.qualified_name = con.name  # "<block>.<name>", how results refer to the family
     con._ocframe_family = data
     return data
+
+
+def drop_rows(con, keep):
+    """Deletes the rows of a family's component where ``keep`` (P, n_out) is False."""
+    fd = con._ocframe_family
+    mask = np.ones(fd.lower.shape, bool) if fd.mask is None else fd.mask
+    for i, r in zip(*np.nonzero(mask & ~keep)):
+        del con[int(i), int(r)]
+    fd.mask = None if (mask & keep).all() else mask & keep
+    fd.exprs = [cd.expr for cd in con.values()]
 
 
 def add_integral_family(block, name, integrand, symbols, point_vars, params, param_values,

@@ -66,8 +66,8 @@ class Problem:
     solver: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
     duration_bounds: tuple | None = None  # (lower, upper) of a free duration, None when fixed
-    # Dense-mode refinement's choice ({"<block>.<constraint>": subintervals}): where each path
-    # constraint is held between the knots. None: everywhere (ocframe._solve.held_pieces).
+    # Dense-mode refinement's choice ({"<block>.<constraint>": subintervals per row}): where each
+    # row of a path constraint is held between the knots. None: everywhere (ocframe._solve.held_pieces).
     hold: dict | None = None
 
 

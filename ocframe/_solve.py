@@ -24,7 +24,8 @@ from ._model import load_model
 from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
 from .spline import interval_of
-from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_unread_torques,
+from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_repeated_rows,
+                            drop_unread_torques,
                             drop_unused_jerk, restore_unread_torques, set_objective, set_scaling)
 from .protocols import Contribution, Context, check_options
 
@@ -106,6 +107,8 @@ def build(problem: Problem, guess=None) -> Built:
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
         fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where, hold=problem.hold)
         contributions[name] = (cspec, contrib, fams)
+    drop_repeated_rows(tr, [(c, fd) for _, contrib, fams in contributions.values()
+                            for c, fd in zip(contrib.constraints, fams)])
     if forces:
         add_dynamics(ctx, tr, forces, force_symbols)
         _start_forces(ctx, tr, contributions)
@@ -264,6 +267,7 @@ def _refine_mesh(problem, sol, progress):
         if not len(bad) or sol.status not in (0, 1) or k == rounds:
             break
         lay_out_mesh_round(problem, sol, bad)
+        problem.solver = mesh_round_solver(problem.solver)
         built = build(problem, guess=sol)
         new = _refine(problem, built, solve_built(built, progress=progress), progress)
         _count_earlier(new, sol)
@@ -356,19 +360,23 @@ def hold_margin(problem):
 
 
 def held_pieces(sol, hold, margin, tol):
-    """Where each path constraint is held between the knots next: ``hold`` (family -> subintervals)
-    and every subinterval where ``sol`` violates it by more than ``tol`` or runs within ``margin``
-    of its bound on the 50-per-subinterval grid. Rows far from their bounds do not shape the
-    optimum but cost the KKT factorization as much as active ones: measured on the constrained
-    handstand (N = 20, alpha = 0.01), 652 of the 720 (row, subinterval) pairs run farther than 2 %
-    of their excursion from their bounds at the dense optimum."""
+    """Where each row of each path constraint is held between the knots next: ``hold`` (family ->
+    one list of subintervals per row) and every subinterval where ``sol`` violates the row by more
+    than ``tol`` or runs within ``margin`` of its bound on the 50-per-subinterval grid. Rows far
+    from their bounds do not shape the optimum but cost the KKT factorization as much as active
+    ones: measured on the constrained handstand (N = 20, alpha = 0.01), 652 of the 720 (row,
+    subinterval) pairs run farther than 2 % of their excursion from their bounds at the dense
+    optimum; held row by row rather than family by family, 88 (row, subinterval) pairs against
+    306 run within 5 % of their bounds at the knots-mode optimum."""
     t, per_family = sol._violation_rows[0], sol._family_rows
     knots = np.asarray(sol.knots, float)
     piece = interval_of(knots, t)
-    out = {k: set(v) for k, v in (hold or {}).items()}
+    out = {}
     for key, (viol, slack) in per_family.items():
-        out.setdefault(key, set()).update(int(i) for i in np.unique(piece[(viol > tol) | (slack < margin)]))
-    return {k: sorted(v) for k, v in out.items()}
+        before = (hold or {}).get(key) or [()] * viol.shape[1]
+        out[key] = [sorted(set(map(int, was)) | set(map(int, np.unique(piece[(viol[:, r] > tol) | (slack[:, r] < margin)]))))
+                    for r, was in enumerate(before)]
+    return out
 
 
 #: A refinement round starts warm from the previous one when it adds at most this fraction of its points.
@@ -396,7 +404,7 @@ def _refine(problem, built, sol, progress, base_iterations=0):
         times = violated_fractions(sol, added, tol)
         history.append(refinement_round(k, sol, len(times), history, base_iterations))
         if problem.hold is not None:
-            history[-1]["held_pieces"] = {f: len(v) for f, v in problem.hold.items()}
+            history[-1]["held_pieces"] = {f: sum(map(len, v)) for f, v in problem.hold.items()}
         hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
         # Held on the whole grid, the optimum stays one when more rows come within the margin of
         # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point. Measured
@@ -493,7 +501,11 @@ def _nlp_keys(built, nlp):
     gk = [None] * len(nlp.constraint_datas)
     for fd, _, row0 in nlp.families:
         P, r = fd.lower.shape
-        gk[row0:row0 + P * r] = [(fd.qualified_name, frac[p], k) for p in fd.points for k in range(r)]
+        keys = [(fd.qualified_name, frac[p], k) for p in fd.points for k in range(r)]
+        held = fd.held()
+        if held is not None:
+            keys = [keys[i] for i in held]
+        gk[row0:row0 + len(keys)] = keys
     # Pyomo's names only for the other rows: generating them is slow, and most rows are families'.
     return xk, [k if k is not None else cd.name for k, cd in zip(gk, nlp.constraint_datas)]
 
@@ -502,6 +514,18 @@ def _nlp_keys(built, nlp):
 WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
               "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
               "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6}
+
+#: Ipopt's options for a mesh round, a cold start from the previous mesh's optimum: a small,
+#: monotone barrier. With the adaptive one, a round on the impact rod of tests/test_phases.py
+#: (12 -> 14 elements) started at mu = 1, its oracle raised mu to 300 on the second iteration and
+#: the solve left J = 0.007 for another optimum, J = 3.76, 30 N m off the equations of motion
+#: between the collocation points; with these the same rounds end at J = 0.0074, 0.017 N m.
+MESH_ROUND_IPOPT = {"mu_strategy": "monotone", "mu_init": 1e-4}
+
+
+def mesh_round_solver(solver):
+    """``[solver]`` for a mesh round: MESH_ROUND_IPOPT under the problem's own Ipopt options."""
+    return {**solver, "ipopt": {**MESH_ROUND_IPOPT, **solver.get("ipopt", {})}}
 
 
 def _warm_point(built, nlp, point):
@@ -598,9 +622,13 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
         if families is not None and id(fd) not in families:
             continue
         P, m = len(fd.inputs), fd.family.n_out
+        held = fd.held()
+        values = mult[row0:row0 + P * m] if held is None else np.zeros(P * m)
+        if held is not None:  # a row not held has no multiplier: 0
+            values[held] = mult[row0:row0 + len(held)]
         multipliers[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
                                                      "labels": list(fd.labels),
-                                                     "values": mult[row0:row0 + P * m].reshape(P, m).tolist()}
+                                                     "values": values.reshape(P, m).tolist()}
     sol = Solution(
         problem=built.problem.name,
         success=success,
@@ -649,7 +677,8 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
                     sol.costs[k] = v
     sol.violations = violations
     found, per_family = path_violations(built, traj)
-    worst = np.max([rel for rel, _ in per_family.values()], axis=0) if per_family else np.zeros(len(traj["t"]))
+    worst = (np.max([rel.max(axis=1) for rel, _ in per_family.values()], axis=0) if per_family
+             else np.zeros(len(traj["t"])))
     sol._violation_rows = (np.asarray(traj["t"]), worst)
     sol._family_rows = per_family
     sol.violations.update(found)
@@ -688,7 +717,7 @@ def path_violations(built, traj):
     """Largest violation of every path-constraint family on the trajectory's grid (50 points per
     subinterval), absolute and relative to max(1, |bound|), and per family its largest relative
     violation and smallest relative slack (to the row's excursion on the grid) at each grid time,
-    what refinement reads: ``({family: {...}}, {family: (rel (len(t),), slack (len(t),))})``."""
+    what refinement reads: ``({family: {...}}, {family: (rel (len(t), rows), slack (len(t), rows))})``."""
     import sympy as sp
 
     from ._codegen import compile_family
@@ -725,7 +754,7 @@ def path_violations(built, traj):
             # Slack relative to each row's own excursion on the grid: how near its bound it runs.
             slack = np.nan_to_num(np.minimum(vals - lo, hi - vals), nan=-np.inf, posinf=np.inf)
             span = np.maximum(np.ptp(np.nan_to_num(vals), axis=0), 1e-12)
-            per_family[f"{name}.{c.name}"] = (rel.max(axis=1), (slack / span).min(axis=1))
+            per_family[f"{name}.{c.name}"] = (rel, slack / span)
             i = np.unravel_index(np.argmax(rel), rel.shape)
             label = c.labels[i[1]] if c.labels else str(i[1])
             units = [c.unit] * len(rows) if isinstance(c.unit, str) else list(c.unit)

@@ -335,7 +335,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     refinement as for one phase (ocframe._solve._refine_mesh): the elements of any phase whose
     equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
     again (at most ``mesh_rounds``, default 4)."""
-    from ._solve import _element_residuals, lay_out_mesh_round, residual_tol
+    from ._solve import _element_residuals, lay_out_mesh_round, mesh_round_solver, residual_tol
 
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
@@ -359,6 +359,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
             break
         for ph, p, b in zip(pp.phases, sol.phases, bad):
             lay_out_mesh_round(ph.problem, p, b)
+        pp.solver = mesh_round_solver(pp.solver)
         sol = _continued(_solve_refined(pp, sol, progress), sol)
     sol.extra["mesh_refinement"] = history
     return sol

@@ -35,7 +35,7 @@ from pyomo.core.expr.visitor import identify_variables
 
 from ._errors import OcframeError
 from ._guess import guess_trajectory
-from ._pointwise import add_constraint_family, add_integral_family, used_inputs
+from ._pointwise import add_constraint_family, add_integral_family, drop_rows, used_inputs
 from .spline import interval_of
 from .protocols import AT, Contribution, Context
 
@@ -141,13 +141,18 @@ def _free_time(ctx, tr, expr):
     return sp.sympify(expr).xreplace(rep)
 
 
-def held_points(tr: Transcription, pts, pieces):
-    """The path points a family is held at when refinement holds it between the knots only on
-    ``pieces`` (indices of subintervals between consecutive ``tr.knots``): the knots, and every
-    point inside those pieces."""
+def held_points(tr: Transcription, pts, pieces, n_rows):
+    """Where a family's rows are held when refinement holds each between the knots only on some
+    subintervals (``pieces``: one list of indices of subintervals between consecutive ``tr.knots``
+    per row): at the knots, and at every point inside those subintervals. Returns the points and
+    the (point, row) mask."""
     pts = np.asarray(pts, int)
     piece = interval_of(tr.knots, tr.times[pts])
-    return pts[np.isin(pts, tr.sets["knots"]) | np.isin(piece, np.asarray(list(pieces), int))]
+    pieces = list(pieces) or [()] * n_rows
+    mask = np.isin(pts, tr.sets["knots"])[:, None] | np.column_stack(
+        [np.isin(piece, np.asarray(list(p), int)) for p in pieces])
+    some = mask.any(axis=1)
+    return pts[some], mask[some]
 
 
 def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: str, hold=None):
@@ -172,12 +177,14 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         pts = _points(tr, c.at, f"{who}, constraint {c.name!r}")
         if c.except_at:
             pts = pts[~np.isin(pts, _points(tr, c.except_at, f"{who}, constraint {c.name!r}"))]
+        mask = None
         if c.at == "path" and hold is not None:
-            pts = held_points(tr, pts, hold.get(f"{block.local_name}.{c.name}", ()))
+            n_rows = len(c.exprs) if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else 1
+            pts, mask = held_points(tr, pts, hold.get(f"{block.local_name}.{c.name}", ()), n_rows)
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
             block, c.name, _free_time(ctx, tr, c.exprs), symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
-            _params(tr, pts), c.lower, c.upper, pts, labels=c.labels))
+            _params(tr, pts), c.lower, c.upper, pts, labels=c.labels, mask=mask))
     terms = []
     for term in contrib.terms:
         pts = _points(tr, "quadrature", who)
@@ -266,11 +273,46 @@ def add_dynamics(ctx: Context, tr: Transcription, forces=(), force_symbols=(), p
 
 
 def add_contribution(ctx, tr, name, contrib: Contribution, who, hold=None):
-    """A plugin's Block; ``hold`` ({"<block>.<constraint>": pieces}, dense-mode refinement's): where
-    each path constraint is held between the knots (None: at every path point)."""
+    """A plugin's Block; ``hold`` ({"<block>.<constraint>": pieces per row}, dense-mode refinement's):
+    where each row of a path constraint is held between the knots (None: at every path point)."""
     block = pyo.Block()
     tr.model.add_component(name, block)
     return _place(block, ctx, tr, contrib, who, hold)
+
+
+def drop_repeated_rows(tr: Transcription, placed):
+    """Where two constraint rows are the same expression at the same point and the bounds of one
+    lie within the other's (a problem's joint range inside the safeguards' range of the same joint),
+    only the tighter row is kept (the first of equal ones). Held twice, both rows go active
+    together: their gradients are equal, which breaks Ipopt's constraint qualification -- measured on
+    the constrained handstand (N = 20, alpha = 0.01, dense): 441 iterations, J = 0.55858 with the
+    knee and ankle rows held twice, 379 iterations, J = 0.55829 in half the time with them held once.
+    ``placed``: (PointwiseConstraint, FamilyData) pairs in the order the plugins were placed."""
+    rows = {}
+    for c, fd in placed:
+        for r, e in enumerate(c.exprs if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else [c.exprs]):
+            rows.setdefault(sp.sympify(e), []).append((fd, r))
+    keep = {}
+    for same in rows.values():
+        if len(same) < 2:
+            continue
+        for k, (b, rb) in enumerate(same):
+            kb = keep.setdefault(id(b), np.ones(b.lower.shape, bool) if b.mask is None else b.mask.copy())
+            at_b = {int(p): i for i, p in enumerate(b.points)}
+            for j, (a, ra) in enumerate(same):
+                if a is b and ra == rb:
+                    continue
+                ka = keep.setdefault(id(a), np.ones(a.lower.shape, bool) if a.mask is None else a.mask.copy())
+                for ia, p in enumerate(a.points):
+                    ib = at_b.get(int(p))
+                    if ib is None or not (ka[ia, ra] and kb[ib, rb]):
+                        continue
+                    la, ua, lb, ub = a.lower[ia, ra], a.upper[ia, ra], b.lower[ib, rb], b.upper[ib, rb]
+                    if la >= lb and ua <= ub and (j < k or la > lb or ua < ub):
+                        kb[ib, rb] = False
+    for c, fd in placed:
+        if id(fd) in keep and not keep[id(fd)].all():
+            drop_rows(tr.model.find_component(fd.qualified_name), keep[id(fd)])
 
 
 def drop_unused_jerk(tr: Transcription):

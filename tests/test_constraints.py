@@ -149,3 +149,35 @@ def test_state_constraint_active(block, at, q_end):
         assert fam["t"] == [at] and fam["labels"] == ["x"]
         assert tr[name][0, 0] == pytest.approx(target, abs=TOL)
         assert abs(values(fam)[0, 0]) > ACTIVE
+
+
+@pytest.mark.parametrize("scheme", ["spline-c3", "collocation"])
+def test_a_row_held_twice_is_held_once_by_its_tighter_bounds(scheme):
+    """The Bryson-Denham problem (x <= 1/9) with a second, looser joint range on the same joint
+    (x in [-20, 0.2]) and a third one (x in [-5, 0.5]): a row whose bounds contain another's at the
+    same point is left out there (the range's own rows too at t = 0 and T, where x = 0 is held);
+    the third contains neither and stays. So the first range holds x <= 1/9 once, its multipliers carry the whole bound (the others' are 0 where left out), and J is
+    that of the problem with the first range alone (4, Bryson and Ho)."""
+    from ocframe._problem import PluginSpec, load_problem
+
+    def problem(extra):
+        p = load_problem(DATA / "state_constrained.toml", {"scheme": scheme, "N": 10})
+        p.parameterization.options["mode"] = "knots"
+        for k, (lo, hi) in enumerate(extra):
+            p.constraints.append(PluginSpec("joint-range", {"unit": "rad", "ranges": {"x": [lo, hi]}},
+                                            f"test: [[constraints]] #{4 + k} (joint-range)"))
+        return p
+
+    alone, twice = solve(problem([])), solve(problem([(-20.0, 0.2), (-5.0, 0.5)]))
+    assert alone.success and twice.success
+    m = twice._built.transcription.model
+    first, looser, third = (m.component(f"c{k}_joint_range").q for k in (3, 4, 5))
+    # Held where it was alone: every point but the two ends, where x = 0 is held (tighter still).
+    assert len(first) == len(alone._built.transcription.model.c3_joint_range.q) == len(first._ocframe_family.points) - 2
+    # The looser range contains the first one's bounds at every point: left out. The third is
+    # tighter below (-5 > -10): both its rows and the first's stay, each bounding one side.
+    assert len(looser) == 0 and len(third) == len(first)
+    assert twice.objective == pytest.approx(alone.objective, rel=1e-9)
+    assert values(family(twice, "c3_joint_range", "q")) == pytest.approx(
+        values(family(alone, "c3_joint_range", "q")), abs=1e-7)
+    assert not values(family(twice, "c4_joint_range", "q")).any()

@@ -18,22 +18,24 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 @settings(max_examples=60, deadline=None)
-@given(N=st.integers(1, 12), per=st.integers(0, 6), data=st.data())
-def test_held_points_are_the_knots_and_the_points_inside_held_pieces(N, per, data):
-    """Against a plain loop over intervals: a point is kept if it is a knot or lies in [k_i, k_i+1)
-    of a held piece i (the last piece closed)."""
+@given(N=st.integers(1, 12), per=st.integers(0, 6), rows=st.integers(1, 4), data=st.data())
+def test_held_points_are_the_knots_and_the_points_inside_held_pieces(N, per, rows, data):
+    """Against a plain loop over intervals: row r is held at a point if it is a knot or lies in
+    [k_i, k_i+1) of a piece i held for that row (the last piece closed); a point is kept if some
+    row is held there."""
     T = data.draw(st.floats(0.1, 10.0))
     knots = np.linspace(0.0, T, N + 1)
     inner = (knots[:-1, None] + (np.arange(1, per + 1) / (per + 1))[None, :] * T / N).ravel()
     times = np.sort(np.concatenate([knots, inner]))
     is_knot = np.isin(times, knots)
-    pieces = data.draw(st.sets(st.integers(0, N - 1)))
+    pieces = [data.draw(st.sets(st.integers(0, N - 1))) for _ in range(rows)]
     tr = Transcription(model=None, times=times, sets={"knots": np.nonzero(is_knot)[0]}, weights=None,
                        sample=None, knots=knots)
-    got = held_points(tr, np.arange(len(times)), pieces)
-    want = [p for p, t in enumerate(times)
-            if is_knot[p] or any(knots[i] <= t < knots[i + 1] or (i == N - 1 and t == T) for i in pieces)]
-    assert got.tolist() == want
+    got, mask = held_points(tr, np.arange(len(times)), pieces, rows)
+    want = [[bool(is_knot[p] or any(knots[i] <= t < knots[i + 1] or (i == N - 1 and t == T) for i in held))
+             for held in pieces] for p, t in enumerate(times)]
+    assert got.tolist() == [p for p, w in enumerate(want) if any(w)]
+    assert mask.tolist() == [w for w in want if any(w)]
 
 
 def test_holding_near_the_bound_reaches_the_optimum_of_holding_everywhere():
@@ -92,7 +94,7 @@ class _FakeRound:
         from ocframe._solve import Solution
 
         self._violation_rows = (t, rel)
-        self._family_rows = {"c3_joint_range.q": (rel, slack)}
+        self._family_rows = {"c3_joint_range.q": (rel[:, None], slack[:, None])}
         self._violating_times = Solution._violating_times.__get__(self)
         self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, 0, "ok"
         self.violations = {"c3_joint_range.q": {"relative": float(rel.max())}}
@@ -117,7 +119,7 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
     if violated_at_a_point:
         rel[t == 0.556] = 1e-3
         p.parameterization.options["extra_times"] = [0.556]
-    p.hold = {"c3_joint_range.q": [2, 3]}
+    p.hold = {"c3_joint_range.q": [[2, 3]]}
 
     class SimpleBuilt:
         transcription = type("Tr", (), {"times": np.zeros(100)})()

@@ -2,7 +2,8 @@
 
 Cases: the pendulum swing-up and the handstand (free.toml, N = 2, alpha = 0.5 so both the sthenic
 term and the energetic split -- slacks, split equalities -- are present), under both
-parameterizations, and the handstand once with mode = "dense". Each is checked at a random primal
+parameterizations, the handstand once with mode = "dense" and once in dense mode with its path rows
+held row by row on some subintervals only (families with rows left out at some points). Each is checked at a random primal
 point near the initial guess: values against ``pyo.value`` of every active constraint body and of the
 objective, the Jacobian and the objective gradient against central differences of the values, the
 Hessian of the Lagrangian against central differences of sigma grad f + J^T y; then the same with a
@@ -31,6 +32,7 @@ CASES = [
     ("handstand", "spline-c3", "knots"),
     ("handstand", "collocation", "knots"),
     ("handstand", "spline-c3", "dense"),
+    ("handstand", "spline-c3", "held"),
 ]
 IDS = [f"{p}-{s}-{m}" for p, s, m in CASES]
 
@@ -42,7 +44,10 @@ MAX_COLS = 160  # columns checked by finite differences (a random subset when th
 def _problem(name, scheme, mode):
     if name == "pendulum":
         return load_problem(DATA / "pendulum_swingup.toml", {"N": 3, "scheme": scheme})
-    problem = load_problem(HANDSTAND, {"N": 2, "alpha": 0.5, "mode": mode})
+    problem = load_problem(HANDSTAND, {"N": 2, "alpha": 0.5, "mode": "dense" if mode == "held" else mode})
+    if mode == "held":  # what dense-mode refinement holds: per row, the subintervals of N = 2
+        problem.hold = {"c1_torque_bounds.tau": [[0], [], [1], [0, 1], [], [], [1], [], [0]],
+                        "c2_unilateral_contact.contact": [[0], [1], [], [0, 1]]}
     if scheme != "spline-c3":
         problem.parameterization = PluginSpec(scheme, {"N": 2, "mode": mode},
                                               f"test: [parameterization] ({scheme})")
@@ -187,6 +192,14 @@ def extended(request):
 def test_values_match_pyomo(plain):
     m, nlp, x, _ = plain
     check_values(m, nlp, x)
+
+
+def test_held_case_leaves_rows_out_at_some_points():
+    """The "held" case does exercise families with rows missing at some of their points."""
+    m = _model(("handstand", "spline-c3", "held"))
+    fd = m.c1_torque_bounds.tau._ocframe_family
+    assert fd.mask is not None and not fd.mask.all() and fd.mask.any(axis=1).all()
+    assert len(m.c1_torque_bounds.tau) == fd.mask.sum() < fd.mask.size
 
 
 def test_energetic_split_present_in_handstand():

@@ -307,8 +307,8 @@ def test_check_reports_the_stance_cone_per_phase(rod, tmp_path):
 def test_mesh_refinement_over_phases():
     """[solver] residual_tol on a multi-phase problem halves the elements of the phases whose
     equations-of-motion residual exceeds it, and only theirs (measured on the rod: the stick from
-    6 to 14 elements, 3.6e-2 -> 1.6e-2 N; the fall, 1.3e-3 N, keeps its 6), solving all phases again
-    each round; the report of the final solution agrees."""
+    6 to 9 elements in three rounds, 3.6e-2 -> 1.7e-2 N; the fall, 1.3e-3 N, keeps its 6), solving
+    all phases again each round; the report of the final solution agrees."""
     pp = load_problem(ROD)
     pp.solver["residual_tol"] = 2e-2
     sol = solve(pp)

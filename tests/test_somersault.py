@@ -1,8 +1,11 @@
 """The back-somersault flight example (examples/somersault/, docs/somersault.md), solved small
-(N = 20 elements, alpha = 1: a few seconds here) and checked against its boundary conditions and,
-independently of ocframe's physics report, against ballistic flight: the whole-body centre of
-mass on the parabola of its take-off position and velocity, the angular momentum about it
-constant."""
+(N = 20 elements, alpha = 1, with mesh refinement holding the equations-of-motion residual between
+the collocation points to 20 N m: about 12 s here) and checked against its boundary conditions
+and, independently of ocframe's physics report, against ballistic flight: the whole-body centre
+of mass on the parabola of its take-off position and velocity, the angular momentum about it
+constant. Without the mesh refinement the checks depend on the local optimum's use of the
+collocation error: one optimum (J = 0.5933, 157 N m residual) left the centre of mass 2.5 cm off
+its parabola at the collocation points."""
 import math
 from pathlib import Path
 
@@ -16,11 +19,14 @@ from conftest import collocation_times
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "somersault"
 N = 20
+RESIDUAL_TOL = 20.0  # N m
 
 
 @pytest.fixture(scope="module")
 def flight():
-    sol = solve(HERE / "somersault.toml", overrides={"alpha": 1.0, "N": N})
+    problem = load_problem(HERE / "somersault.toml", {"alpha": 1.0, "N": N})
+    problem.solver["residual_tol"] = RESIDUAL_TOL
+    sol = solve(problem)
     return sol, load_model(HERE / "gymnast-flight.toml")
 
 
@@ -29,7 +35,9 @@ def test_solves_with_a_free_flight_time(flight):
     assert sol.success and sol.status == 0, sol.status_msg
     lo, hi = load_problem(HERE / "somersault.toml").duration_bounds
     assert lo <= sol.duration <= hi
-    assert len(sol.knots) == N + 1
+    rounds = sol.extra["mesh_refinement"]
+    assert rounds[0]["elements"] == N and rounds[-1]["max_residual"] <= RESIDUAL_TOL
+    assert len(sol.knots) == rounds[-1]["elements"] + 1
     assert sol.knots[0] == 0.0 and math.isclose(sol.knots[-1], sol.duration, rel_tol=1e-12)
 
 
@@ -55,11 +63,10 @@ def test_one_full_backward_turn_and_landing(flight):
 def test_centre_of_mass_flies_the_parabola(flight):
     """c(t) = c(0) + c'(0) t - g t^2 / 2 e_y at every collocation point. Collocation holds the
     root's equations (m c'' = -m g e_y) there exactly, but c(q) is nonlinear in q: the integration
-    error of Hermite-Simpson remains. Measured at N = 20 from the file's guess (J = 0.38296, before
-    refinement rounds started warm; now J = 0.3565, EoM residual 26 N m):
-    2.6e-3 m (worst over the 41 points) and 9.4e-3 m/s, against a rise of the centre of mass of
-    about 1 m and a take-off speed of 4.5 m/s; the bounds are about 4x and 3x those (1.0e-3 m at
-    N = 40, the file's solution, another local optimum)."""
+    error of Hermite-Simpson remains. Measured from N = 20 with the residual held to 20 N m (29
+    elements, J = 0.5994): 2.7e-3 m (worst over the 59 points) and 5.1e-3 m/s, against a rise of
+    the centre of mass of about 1 m and a take-off speed of 4.5 m/s; the bounds are about 4x and
+    6x those (earlier, J = 0.3565 at N = 20 with a 26 N m residual: 2.6e-3 m, 9.4e-3 m/s)."""
     sol, model = flight
     t = collocation_times(sol)
     tr = sol.trajectory(t)
@@ -74,10 +81,10 @@ def test_centre_of_mass_flies_the_parabola(flight):
 def test_angular_momentum_is_constant_at_the_element_ends(flight):
     """H = model.momentum(q, q')[:, 2] about the centre of mass at the element ends. Its drift
     falls about like h^4 there (relative 2.1e-5 and 1.4e-6 at N = 40 and 80 in one optimum of the
-    resolution study, docs/somersault.md); measured here at N = 20 from the file's guess
-    (J = 0.38296, H = 43.80 kg m^2/s): 3.5e-4. The bound 3e-3 is about 9x that, far below what a
-    wrong momentum would give (a torque of 1 N m acting on the whole body for the 0.92 s flight
-    changes H by 0.9 kg m^2/s, 2e-2 of H = 43.8 kg m^2/s)."""
+    resolution study, docs/somersault.md); measured here (the fixture's 29 elements, H = 63.35
+    kg m^2/s): 6.7e-4. The bound 3e-3 is about 4.5x that, far below what a wrong momentum would
+    give (a torque of 1 N m acting on the whole body for the 0.92 s flight changes H by
+    0.9 kg m^2/s, 1.4e-2 of H = 63.35 kg m^2/s)."""
     sol, model = flight
     tr = sol.trajectory(np.asarray(sol.knots, float))
     H = model.momentum(tr["q"], tr["qd"])[:, 2]

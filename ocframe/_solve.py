@@ -26,7 +26,8 @@ from ._problem import Problem, load_problem
 from .spline import interval_of
 from .transcription import (Transcription, add_contribution, add_dynamics, applied_forces, drop_repeated_rows,
                             drop_unread_torques,
-                            drop_unused_jerk, restore_unread_torques, set_objective, set_scaling)
+                            drop_unused_jerk, restore_unread_torques, rows_as_variable_bounds, set_objective,
+                            set_scaling)
 from .protocols import Contribution, Context, check_options
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
@@ -107,8 +108,9 @@ def build(problem: Problem, guess=None) -> Built:
         name = f"c{k}_{cspec.plugin.replace('-', '_')}"
         fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where, hold=problem.hold)
         contributions[name] = (cspec, contrib, fams)
-    drop_repeated_rows(tr, [(c, fd) for _, contrib, fams in contributions.values()
-                            for c, fd in zip(contrib.constraints, fams)])
+    placed = [(c, fd) for _, contrib, fams in contributions.values() for c, fd in zip(contrib.constraints, fams)]
+    drop_repeated_rows(tr, placed)
+    rows_as_variable_bounds(tr, placed)
     if forces:
         add_dynamics(ctx, tr, forces, force_symbols)
         _start_forces(ctx, tr, contributions)
@@ -173,11 +175,11 @@ def _start_forces(ctx, tr, contributions):
     for i, p in enumerate(pts):
         x = np.linalg.lstsq(np.asarray(fA(*q[i]), float), b[i], rcond=None)[0]
         for a in range(len(ctx.tau)):
-            if tau[p, a].value is not None:
-                tau[p, a].set_value(float(x[a]))
+            if tau[p, a].value is not None:  # a start: it may lie beyond a bound (Ipopt pushes it in)
+                tau[p, a].set_value(float(x[a]), skip_validation=True)
         for k, s in enumerate(unknowns[len(ctx.tau):]):
             var, c = var_of[s]
-            var[i, c].set_value(float(x[len(ctx.tau) + k]))
+            var[i, c].set_value(float(x[len(ctx.tau) + k]), skip_validation=True)
 
 
 class _Interrupt:
@@ -626,6 +628,11 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
         values = mult[row0:row0 + P * m] if held is None else np.zeros(P * m)
         if held is not None:  # a row not held has no multiplier: 0
             values[held] = mult[row0:row0 + len(held)]
+        for i, r, v in getattr(fd, "as_bounds", ()):  # a row held as its variable's bounds: z_U - z_L
+            j = nlp._col.get(id(v))
+            if j is not None:  # of the sides it bounds (another row may bound the other, tighter)
+                values[i * m + r] = (float(info["mult_x_U"][j]) * (fd.upper[i, r] == v.ub)
+                                     - float(info["mult_x_L"][j]) * (fd.lower[i, r] == v.lb))
         multipliers[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
                                                      "labels": list(fd.labels),
                                                      "values": values.reshape(P, m).tolist()}

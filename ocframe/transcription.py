@@ -25,6 +25,7 @@ then adds, in this order and always under the same component names:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -313,6 +314,41 @@ def drop_repeated_rows(tr: Transcription, placed):
     for c, fd in placed:
         if id(fd) in keep and not keep[id(fd)].all():
             drop_rows(tr.model.find_component(fd.qualified_name), keep[id(fd)])
+
+
+def rows_as_variable_bounds(tr: Transcription, placed):
+    """A row that is one variable between constant bounds (a torque bound where tau is a variable
+    of the point) becomes that variable's bounds: Ipopt holds a bound by its barrier term alone,
+    without the row and the slack a row adds to every KKT system. The family keeps its FamilyData
+    (the dense-grid checks and drop_unread_torques read it); only its rows there are dropped, and
+    recorded in ``fd.as_bounds`` ((point, row, VarData)) for their multipliers (z_U - z_L, each
+    side where the row's bound is the variable's).
+    Measured on the constrained handstand (N = 20, alpha = 0.01, dense): 2671 -> 2482 rows in the
+    knots-mode start, 4909 -> 4587 in the largest round; 393 -> 387 iterations, 31 -> 27 s.
+    ``placed``: (PointwiseConstraint, FamilyData) pairs."""
+    for c, fd in placed:
+        fd.as_bounds = []
+        exprs = [sp.sympify(e) for e in (c.exprs if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else [c.exprs])]
+        keep = np.ones(fd.lower.shape, bool) if fd.mask is None else fd.mask.copy()
+        for r, e in enumerate(exprs):
+            if not e.is_Symbol or e not in fd.symbols:
+                continue
+            k = fd.symbols.index(e)
+            for i in np.nonzero(keep[:, r])[0]:
+                v = fd.inputs[i][k]
+                if not getattr(v, "is_variable_type", lambda: False)() or v.fixed:
+                    continue
+                lo, up = float(fd.lower[i, r]), float(fd.upper[i, r])
+                if lo == up:  # an equality stays a row: its multiplier, Ipopt's fixed variables aside
+                    continue
+                if math.isfinite(lo):
+                    v.setlb(lo if v.lb is None else max(v.lb, lo))
+                if math.isfinite(up):
+                    v.setub(up if v.ub is None else min(v.ub, up))
+                keep[i, r] = False
+                fd.as_bounds.append((int(i), r, v))
+        if not keep.all() and (fd.mask is None or (keep != fd.mask).any()):
+            drop_rows(tr.model.find_component(fd.qualified_name), keep)
 
 
 def drop_unused_jerk(tr: Transcription):

@@ -58,6 +58,9 @@ def test_torque_bounds_active():
     assert hit.any(), mult
     np.testing.assert_allclose(np.abs(tau[hit]), 5.0, atol=TOL)  # active where the multiplier is not 0
     assert sol.objective > 6.0  # the bound costs effort: the unbounded optimum has J = 6
+    # held as the bounds of tau, a variable at each point (no rows): the multipliers are z_U - z_L
+    m = sol._built.transcription.model.c3_torque_bounds
+    assert len(m.tau) == 0 and all((v.lb, v.ub) == (-5.0, 5.0) for _, _, v in m.tau._ocframe_family.as_bounds)
 
 
 # ---- joint-range ----------------------------------------------------------------------------------
@@ -172,11 +175,18 @@ def test_a_row_held_twice_is_held_once_by_its_tighter_bounds(scheme):
     assert alone.success and twice.success
     m = twice._built.transcription.model
     first, looser, third = (m.component(f"c{k}_joint_range").q for k in (3, 4, 5))
-    # Held where it was alone: every point but the two ends, where x = 0 is held (tighter still).
-    assert len(first) == len(alone._built.transcription.model.c3_joint_range.q) == len(first._ocframe_family.points) - 2
-    # The looser range contains the first one's bounds at every point: left out. The third is
-    # tighter below (-5 > -10): both its rows and the first's stay, each bounding one side.
-    assert len(looser) == 0 and len(third) == len(first)
+    inner = len(first._ocframe_family.points) - 2  # every point but the two ends, where x = 0 is held
+    if scheme == "spline-c3":  # x an Expression of the spline's coefficients: rows
+        # Held where it was alone (the ends' x = 0 is tighter still).
+        assert len(first) == len(alone._built.transcription.model.c3_joint_range.q) == inner
+        # The looser range contains the first one's bounds at every point: left out. The third is
+        # tighter below (-5 > -10): both its rows and the first's stay, each bounding one side.
+        assert len(looser) == 0 and len(third) == len(first)
+    else:  # x a variable of each point: the rows left are its bounds, the tightest of each side
+        assert len(first) == len(looser) == len(third) == 0
+        fd = first._ocframe_family
+        assert len(fd.as_bounds) == inner and len(third._ocframe_family.as_bounds) == inner
+        assert all((v.lb, v.ub) == (-5.0, 1 / 9) for _, _, v in fd.as_bounds)
     assert twice.objective == pytest.approx(alone.objective, rel=1e-9)
     assert values(family(twice, "c3_joint_range", "q")) == pytest.approx(
         values(family(alone, "c3_joint_range", "q")), abs=1e-7)

@@ -195,11 +195,15 @@ def test_values_match_pyomo(plain):
 
 
 def test_held_case_leaves_rows_out_at_some_points():
-    """The "held" case does exercise families with rows missing at some of their points."""
+    """The "held" case does exercise families with rows missing at some of their points (the
+    contact's; the torque rows, tau at a point between constant bounds, are variable bounds)."""
     m = _model(("handstand", "spline-c3", "held"))
-    fd = m.c1_torque_bounds.tau._ocframe_family
+    fd = m.c2_unilateral_contact.contact._ocframe_family
     assert fd.mask is not None and not fd.mask.all() and fd.mask.any(axis=1).all()
-    assert len(m.c1_torque_bounds.tau) == fd.mask.sum() < fd.mask.size
+    assert len(m.c2_unilateral_contact.contact) == fd.mask.sum() < fd.mask.size
+    tau = m.c1_torque_bounds.tau._ocframe_family
+    assert len(m.c1_torque_bounds.tau) == 0 and 0 < len(tau.as_bounds) < tau.lower.size  # the held ones
+    assert all(v.ub == tau.upper[i, r] and v.lb == tau.lower[i, r] for i, r, v in tau.as_bounds)
 
 
 def test_energetic_split_present_in_handstand():

@@ -101,9 +101,11 @@ def test_floating_handstand_equals_the_fixed_root_one(N):
     fixed = solve(fixed_problem())
     assert fixed.success
     J, rows, bounds = _at_guess(floating_problem(), _Mapped(fixed))
-    J0, rows0, _ = _at_guess(fixed_problem(), fixed)
+    J0, rows0, bounds0 = _at_guess(fixed_problem(), fixed)
     assert abs(J - fixed.objective) <= 1e-9 * abs(fixed.objective) and abs(J0 - fixed.objective) <= 1e-9 * J0
-    assert rows <= max(rows0, 1e-8) * 1.01 and bounds == 0.0
+    # the torque bounds are tau's variable bounds: violated as much as at the fixed root's optimum
+    # (within Ipopt's bound relaxation, 1e-8 max(1, |bound|)), the torques being the same
+    assert rows <= max(rows0, 1e-8) * 1.01 and bounds <= bounds0
 
     pb = floating_problem()
     pb.solver["ipopt"] = {"mu_init": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
@@ -113,11 +115,12 @@ def test_floating_handstand_equals_the_fixed_root_one(N):
     assert np.abs(b["q"][:, :3]).max() < 1e-8  # the hand never leaves the floor
     J, rows, bounds = _at_guess(fixed_problem(), _Mapped(floating, drop=True))
     assert abs(J - floating.objective) <= 1e-9 * abs(floating.objective)
-    assert rows < 1e-6 and bounds == 0.0
+    assert rows < 1e-6 and bounds < 1e-6
     # the fixed root's reactions (unilateral-contact's N_O1, N_A0, T_x) of the floating motion,
-    # read off a solve that stops at its start
+    # read off a solve that stops at its start (Ipopt's push of a start off its bounds made tiny:
+    # the torques at their bounds are variable bounds, and the default push moved them)
     pa = fixed_problem()
-    pa.solver["ipopt"] = {"max_iter": 0}
+    pa.solver["ipopt"] = {"max_iter": 0, "bound_push": 1e-10, "bound_frac": 1e-10}
     a = solve(pa, guess=_Mapped(floating, drop=True)).trajectory()
     np.testing.assert_allclose(b["F_y_O1"], a["N_O1"], atol=1e-2)
     np.testing.assert_allclose(b["F_y_A0"], a["N_A0"], atol=1e-2)

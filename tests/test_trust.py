@@ -74,7 +74,7 @@ def _gap(sol):
 def test_collocation_work_as_optimized_is_its_dense_grid_value(alpha):
     """Honest collocation: the energetic criterion the optimizer sees (composite Gauss points along
     the elements' interpolants) agrees with |q' tau| integrated on the 50-point grid within 2 %
-    (measured 0.4 %); with Simpson's rule on the collocation points it was 20 J against 71 J."""
+    (measured 0.3 %); with Simpson's rule on the collocation points it was 20 J against 71 J."""
     sol = solve(FREE, overrides={"scheme": "collocation", "N": 20, "alpha": alpha, "mode": "knots"})
     assert sol.success
     assert _gap(sol) < 0.02

@@ -320,25 +320,30 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
     r = (hi[0] - lo[0]) / (hi[1] - bottom)
     size = (max(2.6, 0.86 * height * r / 0.96 + 0.1), height)
     images = []
+    # One figure for every frame: the ground and the held points drawn once, each frame's trace and
+    # posture removed after it is rendered (a new figure per frame took twice as long).
+    fig = Figure(figsize=size, dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes([0.02, 0.02, 0.96, 0.86])
+    _ground(ax, lo, hi, L.floor)
+    _draw_held(ax, L)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(bottom, hi[1])
+    ax.set_aspect("equal")
+    ax.axis("off")
+    alpha = L.alpha
+    head = f"{L.sol.problem}" + (f", α = {_g(alpha)}" if alpha is not None else "")
+    static = len(ax.lines)
     for k in idx:
-        fig = Figure(figsize=size, dpi=dpi)
-        canvas = FigureCanvasAgg(fig)
-        ax = fig.add_axes([0.02, 0.02, 0.96, 0.86])
-        _ground(ax, lo, hi, L.floor)
-        _draw_held(ax, L)
         ax.plot(com[: k + 1, 0], com[: k + 1, 1], ":", color="#2e8b57", lw=1.2)
         _draw_pose(ax, segs, k, model.root_link, lw=2.2)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(bottom, hi[1])
-        ax.set_aspect("equal")
-        ax.axis("off")
-        alpha = L.alpha
-        head = f"{L.sol.problem}" + (f", α = {_g(alpha)}" if alpha is not None else "")
         fig.suptitle(f"{head}   t = {L.t[k]:.2f} s", fontsize=9, y=0.97)
         canvas.draw()
         buf = np.asarray(canvas.buffer_rgba())
         images.append(Image.fromarray(buf[..., :3].copy()).convert("P", palette=Image.ADAPTIVE, colors=64))
-        fig.clear()
+        for line in ax.lines[static:]:
+            line.remove()
+    fig.clear()
     duration_ms = int(1000 * max(L.t[-1] - L.t[0], 1e-3) / max(frames - 1, 1) * 2)  # half speed
     images[0].save(path, save_all=True, append_images=images[1:], duration=max(duration_ms, 40),
                    loop=0, disposal=2)

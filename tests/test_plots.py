@@ -60,7 +60,7 @@ def test_degrades_without_model_and_bounds(saved, tmp_path):
     shutil.copytree(saved, d)
     for f in d.glob("*.png"):
         f.unlink()
-    (d / "stick.gif").unlink()
+    (d / "stick.gif").unlink(missing_ok=True)  # written only if test_plot_solution_writes_all_figures ran first
     data = json.loads((d / "solution.json").read_text())
     data.pop("model_path", None)
     data.pop("torque_limits", None)

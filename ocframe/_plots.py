@@ -219,6 +219,15 @@ def _draw_held(ax, L):
         ax.plot(p[0], p[1], "o", ms=7, mfc="white", mec="#444444", mew=1.8, zorder=40)
 
 
+def _scene(ax, L, lo, hi, bottom):
+    """The floor and the held points, in the drawing's extent at equal scale."""
+    _ground(ax, lo, hi, L.floor)
+    _draw_held(ax, L)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(bottom, hi[1])
+    ax.set_aspect("equal")
+
+
 def _instants(t, n):
     ts = np.linspace(t[0], t[-1], n)
     return ts, np.array([int(np.argmin(np.abs(t - x))) for x in ts])
@@ -275,11 +284,7 @@ def plot_stick(L: _Loaded, path, n_instants=11, n_strip=6):
     top = 3 + n_instants + 2
     ax.plot(com[:, 0], com[:, 1], ls=":", color="#2e8b57", lw=1.4, zorder=top)
     ax.plot(com[idx, 0], com[idx, 1], "o", ms=3, color="#2e8b57", zorder=top)
-    _ground(ax, lo, hi, L.floor)
-    _draw_held(ax, L)
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(bottom, hi[1])
-    ax.set_aspect("equal")
+    _scene(ax, L, lo, hi, bottom)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(True, lw=0.3, alpha=0.5)
@@ -325,11 +330,7 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
     fig = Figure(figsize=size, dpi=dpi)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes([0.02, 0.02, 0.96, 0.86])
-    _ground(ax, lo, hi, L.floor)
-    _draw_held(ax, L)
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(bottom, hi[1])
-    ax.set_aspect("equal")
+    _scene(ax, L, lo, hi, bottom)
     ax.axis("off")
     alpha = L.alpha
     head = f"{L.sol.problem}" + (f", α = {_g(alpha)}" if alpha is not None else "")

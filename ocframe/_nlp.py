@@ -591,12 +591,8 @@ class OcframeNLP(NLP):
         y = self._y
         for fd, inp, row0 in self._families:
             f = fd.family
-            if inp.held is None:
-                lam = y[row0:row0 + inp.P * f.n_out].reshape(inp.P, f.n_out)
-            else:  # rows that do not exist have no multiplier
-                lam = np.zeros(inp.P * f.n_out)
-                lam[inp.held] = y[row0:row0 + len(inp.held)]
-                lam = lam.reshape(inp.P, f.n_out)
+            n = inp.P * f.n_out if inp.held is None else len(inp.held)
+            lam = fd.spread(y[row0:row0 + n], inp.held).reshape(inp.P, f.n_out)  # absent rows: no multiplier
             parts.append(inp.hess_values(f.hessian(inp.z(self._x), lam, fd.params)))
         sigma = self._obj_factor * self._sense
         for coef, fd, inp in self._obj_terms:

@@ -57,6 +57,20 @@ class FamilyData:
         """Flat indices (point-major) of the rows that exist, or None when every row does."""
         return None if self.mask is None else np.flatnonzero(self.mask)
 
+    def existing(self):
+        """A fresh (P, n_out) bool array: True where a row exists."""
+        return np.ones(self.lower.shape, bool) if self.mask is None else self.mask.copy()
+
+    def spread(self, values, held=None):
+        """The values of the existing rows (in row order) as a new flat (P * n_out) array, 0
+        elsewhere; ``held``: self.held(), when the caller has it already."""
+        held = self.held() if held is None else held
+        if held is None:
+            return np.array(values, float)
+        out = np.zeros(self.lower.size)
+        out[held] = values
+        return out
+
 
 _UNARY = {
     sp.sin: pyo.sin,
@@ -142,7 +156,8 @@ class _PyomoBuilder:
         return self._fn(*in_values, *(float(v) for v in par_values))
 
 
-def _as_rows(exprs) -> list:
+def as_rows(exprs) -> list:
+    """A constraint's or integrand's ``exprs`` (one expression, a list, a Matrix) as a list of rows."""
     if isinstance(exprs, sp.MatrixBase):
         return list(exprs)
     if isinstance(exprs, (list, tuple)):
@@ -164,7 +179,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     param_values (P, n_par). lower/upper broadcast to (P, n_rows); None or +-inf means unbounded.
     mask (P, n_rows) bool: only these rows (a point left without any is left out).
     """
-    rows = _as_rows(exprs)
+    rows = as_rows(exprs)
     inputs = used_inputs(rows, symbols)
     fam = compile_family(f"{name}", rows, inputs, params)
     P, m = len(points), len(rows)
@@ -208,7 +223,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
 def drop_rows(con, keep):
     """Deletes the rows of a family's component where ``keep`` (P, n_out) is False."""
     fd = con._ocframe_family
-    mask = np.ones(fd.lower.shape, bool) if fd.mask is None else fd.mask
+    mask = fd.existing()
     for i, r in zip(*np.nonzero(mask & ~keep)):
         del con[int(i), int(r)]
     fd.mask = None if (mask & keep).all() else mask & keep
@@ -218,7 +233,7 @@ def drop_rows(con, keep):
 def add_integral_family(block, name, integrand, symbols, point_vars, params, param_values,
                         weights, points) -> FamilyData:
     """``block.<name>`` = sum_p weights[p] * integrand(z_p): a Pyomo Expression of a cost term."""
-    rows = _as_rows(integrand)
+    rows = as_rows(integrand)
     inputs = used_inputs(rows, symbols)
     fam = compile_family(f"{name}", rows, inputs, params)
     P = len(points)

@@ -625,9 +625,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
             continue
         P, m = len(fd.inputs), fd.family.n_out
         held = fd.held()
-        values = mult[row0:row0 + P * m] if held is None else np.zeros(P * m)
-        if held is not None:  # a row not held has no multiplier: 0
-            values[held] = mult[row0:row0 + len(held)]
+        values = fd.spread(mult[row0:row0 + (P * m if held is None else len(held))], held)  # absent rows: 0
         for i, r, v in getattr(fd, "as_bounds", ()):  # a row held as its variable's bounds: z_U - z_L
             j = nlp._col.get(id(v))
             if j is not None:  # of the sides it bounds (another row may bound the other, tighter)

@@ -36,7 +36,7 @@ from pyomo.core.expr.visitor import identify_variables
 
 from ._errors import OcframeError
 from ._guess import guess_trajectory
-from ._pointwise import add_constraint_family, add_integral_family, drop_rows, used_inputs
+from ._pointwise import add_constraint_family, add_integral_family, as_rows, drop_rows, used_inputs
 from .spline import interval_of
 from .protocols import AT, Contribution, Context
 
@@ -180,8 +180,7 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
             pts = pts[~np.isin(pts, _points(tr, c.except_at, f"{who}, constraint {c.name!r}"))]
         mask = None
         if c.at == "path" and hold is not None:
-            n_rows = len(c.exprs) if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else 1
-            pts, mask = held_points(tr, pts, hold.get(f"{block.local_name}.{c.name}", ()), n_rows)
+            pts, mask = held_points(tr, pts, hold.get(f"{block.local_name}.{c.name}", ()), len(as_rows(c.exprs)))
         _check_symbols(c.exprs, symbols, tr, ctx, pts, f"{who}, constraint {c.name!r}")
         fams.append(add_constraint_family(
             block, c.name, _free_time(ctx, tr, c.exprs), symbols, lambda p: tr.point_vars(ctx, p), (ctx.t,),
@@ -291,19 +290,19 @@ def drop_repeated_rows(tr: Transcription, placed):
     ``placed``: (PointwiseConstraint, FamilyData) pairs in the order the plugins were placed."""
     rows = {}
     for c, fd in placed:
-        for r, e in enumerate(c.exprs if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else [c.exprs]):
-            rows.setdefault(sp.sympify(e), []).append((fd, r))
+        for r, e in enumerate(as_rows(c.exprs)):
+            rows.setdefault(e, []).append((fd, r))
     keep = {}
     for same in rows.values():
         if len(same) < 2:
             continue
         for k, (b, rb) in enumerate(same):
-            kb = keep.setdefault(id(b), np.ones(b.lower.shape, bool) if b.mask is None else b.mask.copy())
+            kb = keep.setdefault(id(b), b.existing())
             at_b = {int(p): i for i, p in enumerate(b.points)}
             for j, (a, ra) in enumerate(same):
                 if a is b and ra == rb:
                     continue
-                ka = keep.setdefault(id(a), np.ones(a.lower.shape, bool) if a.mask is None else a.mask.copy())
+                ka = keep.setdefault(id(a), a.existing())
                 for ia, p in enumerate(a.points):
                     ib = at_b.get(int(p))
                     if ib is None or not (ka[ia, ra] and kb[ib, rb]):
@@ -328,9 +327,8 @@ def rows_as_variable_bounds(tr: Transcription, placed):
     ``placed``: (PointwiseConstraint, FamilyData) pairs."""
     for c, fd in placed:
         fd.as_bounds = []
-        exprs = [sp.sympify(e) for e in (c.exprs if isinstance(c.exprs, (list, tuple, sp.MatrixBase)) else [c.exprs])]
-        keep = np.ones(fd.lower.shape, bool) if fd.mask is None else fd.mask.copy()
-        for r, e in enumerate(exprs):
+        keep = fd.existing()
+        for r, e in enumerate(as_rows(c.exprs)):
             if not e.is_Symbol or e not in fd.symbols:
                 continue
             k = fd.symbols.index(e)
@@ -347,7 +345,7 @@ def rows_as_variable_bounds(tr: Transcription, placed):
                     v.setub(up if v.ub is None else min(v.ub, up))
                 keep[i, r] = False
                 fd.as_bounds.append((int(i), r, v))
-        if not keep.all() and (fd.mask is None or (keep != fd.mask).any()):
+        if fd.as_bounds:
             drop_rows(tr.model.find_component(fd.qualified_name), keep)
 
 

@@ -512,10 +512,19 @@ def _nlp_keys(built, nlp):
     return xk, [k if k is not None else cd.name for k, cd in zip(gk, nlp.constraint_datas)]
 
 
-#: Ipopt's warm start, close to the previous optimum: its multipliers and slacks kept as they are.
-WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
-              "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
-              "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-6}
+#: Ipopt's warm start from the previous round's optimum: its primal-dual point, each variable,
+#: slack and multiplier pushed 1e-4 inside its bounds. The rows a round adds are violated there,
+#: and with everything left at its bound (pushes of 1e-9) Ipopt's barrier started at 1e-11 and a
+#: round that added 24 points spent 35 of its 95 iterations in the restoration phase. Measured on
+#: the README's main problem under five OpenBLAS kernel sets (benchmarks/rounding.py: the same
+#: optima as with 1e-9, J 0.5590-0.5765): 366-493 iterations, median 449, against 409-519, median
+#: 483; on the free handstand at alpha = 0.01 548-601, median 567, against 533-722, median 574.
+#: Warming every round from 1e-4 (the first dense round and those that add many points too) took
+#: fewer still, but ended in worse optima: J = 0.2289 on the free handstand, 0.6104 on the main
+#: problem, under two to four of the five kernel sets.
+WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4, "warm_start_bound_frac": 1e-4,
+              "warm_start_slack_bound_push": 1e-4, "warm_start_slack_bound_frac": 1e-4,
+              "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-3}
 
 #: Ipopt's options for a mesh round, a cold start from the previous mesh's optimum: a small,
 #: monotone barrier. With the adaptive one, a round on the impact rod of tests/test_phases.py

@@ -591,8 +591,7 @@ class OcframeNLP(NLP):
         y = self._y
         for fd, inp, row0 in self._families:
             f = fd.family
-            n = inp.P * f.n_out if inp.held is None else len(inp.held)
-            lam = fd.spread(y[row0:row0 + n], inp.held).reshape(inp.P, f.n_out)  # absent rows: no multiplier
+            lam = fd.spread(y, row0, inp.held).reshape(inp.P, f.n_out)  # absent rows: no multiplier
             parts.append(inp.hess_values(f.hessian(inp.z(self._x), lam, fd.params)))
         sigma = self._obj_factor * self._sense
         for coef, fd, inp in self._obj_terms:

@@ -61,14 +61,15 @@ class FamilyData:
         """A fresh (P, n_out) bool array: True where a row exists."""
         return np.ones(self.lower.shape, bool) if self.mask is None else self.mask.copy()
 
-    def spread(self, values, held=None):
-        """The values of the existing rows (in row order) as a new flat (P * n_out) array, 0
-        elsewhere; ``held``: self.held(), when the caller has it already."""
+    def spread(self, values, row0, held=None):
+        """This family's values in the NLP-wide ``values`` (one per existing row, in row order,
+        from ``row0``) as a new flat (P * n_out) array, 0 where a row does not exist; ``held``:
+        self.held(), when the caller has it already."""
         held = self.held() if held is None else held
         if held is None:
-            return np.array(values, float)
+            return np.array(values[row0:row0 + self.lower.size], float)
         out = np.zeros(self.lower.size)
-        out[held] = values
+        out[held] = values[row0:row0 + len(held)]
         return out
 
 

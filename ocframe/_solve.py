@@ -633,8 +633,7 @@ def _solution(built, nlp, info, wall, history, hessian, interrupted, families=No
         if families is not None and id(fd) not in families:
             continue
         P, m = len(fd.inputs), fd.family.n_out
-        held = fd.held()
-        values = fd.spread(mult[row0:row0 + (P * m if held is None else len(held))], held)  # absent rows: 0
+        values = fd.spread(mult, row0)  # absent rows: 0
         for i, r, v in getattr(fd, "as_bounds", ()):  # a row held as its variable's bounds: z_U - z_L
             j = nlp._col.get(id(v))
             if j is not None:  # of the sides it bounds (another row may bound the other, tighter)

@@ -40,6 +40,7 @@ if "matplotlib.pyplot" not in sys.modules:  # never switch the backend under an 
 
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import LinearSegmentedColormap, Normalize, to_rgb  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
@@ -354,8 +355,10 @@ def plot_gif(L: _Loaded, path, frames=25, height=3.6, dpi=60):
 # ----------------------------------------------------------------------------------- torques
 def _knot_lines(ax, knots, sol=None):
     """The knots (dotted) and, for a multi-phase solution, each phase's start (dash-dot, named)."""
-    for x in knots:
-        ax.axvline(x, color="#999999", ls=":", lw=0.8, zorder=0)
+    # One collection, not a line per knot: 21 knots on 9 panels were 189 artists to lay out and draw.
+    # (autolim off: spanning the axes' height, they must not widen its data limits).
+    ax.add_collection(LineCollection([[(x, 0.0), (x, 1.0)] for x in knots], transform=ax.get_xaxis_transform(),
+                                     colors="#999999", linestyles=":", lw=0.8, zorder=0), autolim=False)
     for k, ph in enumerate(getattr(sol, "phases", None) or []):
         info = ph.extra["phase"]
         if k:

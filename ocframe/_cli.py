@@ -128,16 +128,78 @@ def cmd_solve(args):
         raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
                            "give a directory path that can be created") from None
     print(f"solving {path} -> {out}/", file=sys.stderr)
-    progress = _progress()
-    sol = solve(problem, progress=progress)
-    progress.done()
-    sol.save(out)
-    if not args.no_plots:
-        from ._plots import plot_solution
-
-        plot_solution(out)
+    workers = None if args.no_plots else _figure_workers(getattr(problem, "model_path", None))
+    try:
+        progress = _progress()
+        sol = solve(problem, progress=progress)
+        progress.done()
+        sol.save(out)
+        if not args.no_plots:
+            _draw_figures(out, workers)
+    finally:
+        if workers is not None:
+            workers.shutdown(wait=False, cancel_futures=True)
     _print_solution(sol, out)
     return 0 if sol.success else 1
+
+
+# The figures of `ocframe solve` are drawn by two worker processes started with the solve: on the
+# other core, while Ipopt runs, they import matplotlib and load the model's kinematics, then each
+# draws its share. Measured on the README's main command (2-core AMD EPYC): 0.98-1.0 s of figures
+# after the solve, against 2.65-2.69 s drawn here one after the other, and Ipopt no slower.
+#: The workers' shares of plot_solution's figures (about equal times on the handstand).
+FIGURE_SHARES = (("torques", "contact", "forces"), ("optima", "stick", "gif"))
+
+
+def _figure_workers(model_path):
+    """The pool of figure workers, warming up; None on a single core, where they would slow the solve."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if cores < 2:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # Forked, not spawned: a spawned process runs the caller's main module again, and a script that
+    # calls main() without an `if __name__ == "__main__"` guard would solve once more in each.
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    pool = ProcessPoolExecutor(len(FIGURE_SHARES), mp_context=multiprocessing.get_context(method),
+                               initializer=_warm_figures, initargs=(model_path and str(model_path),))
+    for _ in FIGURE_SHARES:  # the pool starts a process per task submitted: both, now
+        pool.submit(int)
+    return pool
+
+
+def _warm_figures(model_path):
+    import signal
+
+    import numpy as np
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the solve's (it returns what it has)
+    from . import _plots
+
+    model = _plots._load_model(model_path)
+    if model is not None:
+        _plots.stick_segments(model, np.zeros((1, len(model.joint_names))))
+
+
+def _share(out, figures=None):
+    from ._plots import FIGURES, plot_solution
+
+    return plot_solution(out, figures=figures or FIGURES)
+
+
+def _draw_figures(out, workers):
+    """The saved solution's figures, by the workers (in this process if there are none or they broke)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if workers is not None:
+        try:
+            return [p for f in [workers.submit(_share, out, s) for s in FIGURE_SHARES] for p in f.result()]
+        except BrokenProcessPool:
+            pass
+    return _share(out)
 
 
 def cmd_check(args):

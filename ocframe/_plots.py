@@ -479,26 +479,38 @@ def plot_forces(L: _Loaded, path):
 
 
 # ------------------------------------------------------------------------------------ public
-def plot_solution(directory, gif=True, *, model=None, torque_limits=None) -> list[Path]:
+#: The figures of one solution, by the name ``plot_solution(figures=...)`` takes.
+FIGURES = ("optima", "stick", "torques", "contact", "forces", "gif")
+
+
+def plot_solution(directory, gif=True, *, model=None, torque_limits=None, figures=FIGURES) -> list[Path]:
     """Write the figures of the saved solution in ``directory`` there; return their paths.
 
     ``model`` (a loaded Model) and ``torque_limits`` ({joint: (lo, hi)}) override what
     solution.json says (its ``model_path`` and ``torque_limits`` keys); without a model there is
-    no stick diagram and no GIF, without limits no bound lines.
+    no stick diagram and no GIF, without limits no bound lines. ``figures``: which of FIGURES to
+    draw (each only where it applies: the map of optima after several starts, contact and forces
+    where there are some).
     """
     directory = Path(directory)
     if not (directory / "solution.json").exists() and (directory / "table.csv").exists():
         return plot_sweep_optima(directory)  # a sweep's DIR: the map of optima of each point
+    unknown = set(figures) - set(FIGURES)
+    if unknown:
+        raise ValueError(f"plot_solution: unknown figures {sorted(unknown)}; the figures are {', '.join(FIGURES)}")
     L = _Loaded(directory, model=model, torque_limits=torque_limits)
-    out = [plot_optima(directory)] if len(L.sol.extra.get("sweep", {}).get("starts", [])) > 1 else []
-    if L.model is not None:
+    out = []
+    if "optima" in figures and len(L.sol.extra.get("sweep", {}).get("starts", [])) > 1:
+        out.append(plot_optima(directory))
+    if "stick" in figures and L.model is not None:
         out.append(plot_stick(L, directory / "stick.png"))
-    out.append(plot_torques(L, directory / "torques.png"))
-    if has_contact(L.traj):
+    if "torques" in figures:
+        out.append(plot_torques(L, directory / "torques.png"))
+    if "contact" in figures and has_contact(L.traj):
         out.append(plot_contact(L, directory / "contact.png"))
-    if L.sol.extra.get("contact_forces"):
+    if "forces" in figures and L.sol.extra.get("contact_forces"):
         out.append(plot_forces(L, directory / "forces.png"))
-    if gif and L.model is not None:
+    if "gif" in figures and gif and L.model is not None:
         out.append(plot_gif(L, directory / "stick.gif"))
     return out
 

@@ -43,6 +43,38 @@ def test_plot_solution_writes_all_figures(saved):
         assert im.n_frames > 1
 
 
+def test_figure_workers_draw_the_same_figures(saved, tmp_path):
+    """`ocframe solve` draws its figures in two worker processes, each a share of them: the shares
+    cover every figure, and together they write what plot_solution writes by itself, byte for byte
+    for the PNGs (the same code on the same data)."""
+    from ocframe._cli import FIGURE_SHARES, _draw_figures, _figure_workers
+    from ocframe._plots import FIGURES, plot_solution
+
+    assert sorted(sum(FIGURE_SHARES, ())) == sorted(FIGURES)
+    d = tmp_path / "workers"
+    shutil.copytree(saved, d)
+    for f in list(d.glob("*.png")) + list(d.glob("*.gif")):
+        f.unlink()
+    workers = _figure_workers(HANDSTAND_MODEL)
+    try:
+        drawn = _draw_figures(d, workers)
+    finally:
+        if workers is not None:
+            workers.shutdown()
+    alone = plot_solution(saved)
+    assert sorted(p.name for p in drawn) == sorted(p.name for p in alone)
+    for p in alone:
+        if p.suffix == ".png":
+            assert (d / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def test_plot_solution_rejects_an_unknown_figure(saved):
+    from ocframe._plots import plot_solution
+
+    with pytest.raises(ValueError, match="unknown figures.*torque"):
+        plot_solution(saved, figures=("torque",))
+
+
 def test_no_pyplot_figures_leak(saved):
     import matplotlib.pyplot as plt
 

@@ -26,6 +26,7 @@ so that a caller (the model) can skip even the SymPy derivation on a warm start.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib.util
 import os
@@ -98,12 +99,20 @@ class Family:
                 f"family '{self.name}': leading shapes of the arguments do not broadcast, given {shapes}") from None
         return z, p, lam, shape
 
+    def compiled(self):
+        """The family's functions compiled to C (ctypes handles), once their build is done; None:
+        it runs on NumPy (no compiler, OCFRAME_NATIVE=0, or a failed build)."""
+        if isinstance(self._native, _Build):
+            object.__setattr__(self, "_native", self._native.result())
+        return self._native
+
     # The generated code works on component-major arrays (z[k] contiguous): strided z[..., k]
     # columns made every NumPy operation slower.
     def _call(self, fn, n, z, p, lam=None):
         z, p, lam, shape = self._args(z, p, lam)
-        if self._native is not None:
-            return self._call_native(getattr(self._native, fn), n, z, p, lam, shape)
+        native = self.compiled()
+        if native is not None:
+            return self._call_native(getattr(native, fn), n, z, p, lam, shape)
         out = np.empty((n,) + shape)
         zt = np.ascontiguousarray(np.moveaxis(z, -1, 0))
         pt = np.moveaxis(p, -1, 0)
@@ -338,42 +347,102 @@ def _compiler():
 
 
 def _native(path: Path, mod):
-    """ctypes handles of the module's functions compiled to C (built once beside the .py), or None."""
-    import ctypes
-    import subprocess
-
+    """The module's functions compiled to C (built once beside the .py): their ctypes handles when
+    the library is there, a _Build under way when it is not, None without a compiler."""
     cc = _compiler()
     if cc is None:
         return None
     lib = path.with_suffix(".so")
-    try:
-        if not lib.is_file():
+    return _load_native(lib, mod, cc) if lib.is_file() else _Build(cc, path, lib, mod)
+
+
+class _Build:
+    """A C build in its own process (cc), started when its family is compiled and waited for when
+    the family is first evaluated: on a first run the builds go on beside the derivation and the
+    Pyomo build of the rest. Measured on the README's main problem, cold cache: 24 builds, 2.7 s
+    of cc, of which the solve now waits 1.6 s (the inverse dynamics, say, is evaluated for the
+    guess right after it is compiled); the solve took 27.3-27.9 s against 28.4-29.3 s with the
+    builds one after the other, back to back. At most one build per core runs at a time."""
+
+    running: list = []
+
+    def __init__(self, cc, path, lib, mod):
+        import subprocess
+
+        self.cc, self.lib, self.mod, self.pid = cc, lib, mod, os.getpid()
+        self.proc = self.tmp = self.error = self.fns = None
+        self.done = False
+        while len(_Build.running) >= (os.cpu_count() or 1):
+            _Build.running[0].result()
+        try:
             src = path.with_suffix(".c")
             _write_atomic(src, c_source(path.read_text()))
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".so.tmp")
+            fd, self.tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".so.tmp")
             os.close(fd)
-            try:
-                subprocess.run([cc, "-O0", "-shared", "-fPIC", "-o", tmp, str(src), "-lm"],
-                               check=True, capture_output=True, timeout=300)
-                os.replace(tmp, lib)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-        try:
-            handle = ctypes.CDLL(str(lib))
-        except OSError:
-            lib.unlink(missing_ok=True)  # a damaged library: the next process builds it again
-            raise
-    except (OSError, subprocess.SubprocessError) as exc:
-        import warnings
+            self.proc = subprocess.Popen([cc, "-O0", "-shared", "-fPIC", "-o", self.tmp, str(src), "-lm"],
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        except OSError as exc:
+            self.error = exc
+            return
+        _Build.running.append(self)
 
-        detail = getattr(exc, "stderr", b"") or b""
-        warnings.warn(f"ocframe: family {mod.NAME!r} runs on NumPy, not compiled C ({cc} failed: "
-                      f"{detail.decode(errors='replace')[:300] or exc}); set OCFRAME_NATIVE=0 to skip the attempt",
-                      RuntimeWarning, stacklevel=2)
-        return None
+    def result(self):
+        """The ctypes handles once the build is done (None, with a warning, if it failed)."""
+        import subprocess
+
+        if self.done:
+            return self.fns
+        self.done = True
+        if self in _Build.running:
+            _Build.running.remove(self)
+        if os.getpid() != self.pid:  # a forked process: the build is its parent's
+            return _load_native(self.lib, self.mod, self.cc) if self.lib.is_file() else None
+        try:
+            if self.error is not None:
+                raise self.error
+            _, err = self.proc.communicate(timeout=300)
+            if self.proc.returncode:
+                raise subprocess.CalledProcessError(self.proc.returncode, self.cc, stderr=err)
+            os.replace(self.tmp, self.lib)
+        except (OSError, subprocess.SubprocessError) as exc:
+            if self.proc is not None:
+                self.proc.kill()
+            _warn_numpy(self.mod, self.cc, exc)
+            return None
+        finally:
+            if self.tmp is not None and os.path.exists(self.tmp):
+                os.unlink(self.tmp)
+        self.fns = _load_native(self.lib, self.mod, self.cc)
+        return self.fns
+
+
+@atexit.register
+def _finish_builds():
+    """A build still running at exit is finished, for the next process to load."""
+    for build in list(_Build.running):
+        build.result()
+
+
+def _warn_numpy(mod, cc, exc):
+    import warnings
+
+    detail = getattr(exc, "stderr", b"") or b""
+    warnings.warn(f"ocframe: family {mod.NAME!r} runs on NumPy, not compiled C ({cc} failed: "
+                  f"{detail.decode(errors='replace')[:300] or exc}); set OCFRAME_NATIVE=0 to skip the attempt",
+                  RuntimeWarning, stacklevel=3)
+
+
+def _load_native(lib, mod, cc):
+    """ctypes handles of a built library's functions (None, with a warning, if it cannot be loaded)."""
+    import ctypes
     import types
 
+    try:
+        handle = ctypes.CDLL(str(lib))
+    except OSError as exc:
+        lib.unlink(missing_ok=True)  # a damaged library: the next process builds it again
+        _warn_numpy(mod, cc, exc)
+        return None
     fns = types.SimpleNamespace()
     for name in ("value", "jacobian", "hessian"):
         f = getattr(handle, name)

@@ -1,4 +1,5 @@
 """ocframe._codegen: values, exact derivatives against finite differences, broadcasting, cache."""
+import os
 from dataclasses import fields
 
 import numpy as np
@@ -217,7 +218,7 @@ def test_compiled_c_equals_numpy(z, par, lam):
     """The C twin of a generated module (every operation the generator emits) gives the NumPy
     functions' values, Jacobian and Hessian at any points, to rounding."""
     fam = compile_family("test-native", EVERY_FUNCTION, [x, y], [a])
-    if fam._native is None:
+    if fam.compiled() is None:
         pytest.skip("no C compiler here: the NumPy functions are all there is")
     p = np.array([par])
     got = fam.value(z, p), fam.jacobian(z, p), fam.hessian(z, lam, p)
@@ -231,7 +232,29 @@ def test_a_failed_c_build_falls_back_to_numpy_with_a_warning(tmp_path, monkeypat
     monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "false")  # a "compiler" that fails
     monkeypatch.setattr(_codegen, "_MEMO", {})
+    fam = compile_family("test-nocc", [x * y + 1], [x, y])  # the build runs in the background
     with pytest.warns(RuntimeWarning, match="runs on NumPy"):
-        fam = compile_family("test-nocc", [x * y + 1], [x, y])
-    assert fam._native is None
-    assert fam.value(np.array([2.0, 3.0]))[0] == 7.0
+        assert fam.value(np.array([2.0, 3.0]))[0] == 7.0  # waits for it: failed, so NumPy
+    assert fam.compiled() is None
+    assert not list(tmp_path.glob("*.so*"))  # no library, no temporary file left
+
+
+def test_background_c_builds_finish_and_load(tmp_path, monkeypatch):
+    """Families compiled on a cold cache start their C builds in the background, at most one per
+    core at a time; each family waits for its own at its first evaluation, which then runs in C
+    and gives the NumPy values; a later process finds the libraries and loads them at once."""
+    monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(_codegen, "_MEMO", {})
+    if _codegen._compiler() is None:
+        pytest.skip("no C compiler here")
+    fams = [compile_family(f"test-bg{k}", [x * y + k, sp.sin(x) * k], [x, y]) for k in range(5)]
+    assert len(_codegen._Build.running) <= (os.cpu_count() or 1)
+    z = np.array([[0.3, 0.7], [1.1, -0.4]])
+    for k, fam in enumerate(fams):
+        got = fam.value(z)
+        assert fam.compiled() is not None
+        assert np.allclose(got, np.stack([z[:, 0] * z[:, 1] + k, np.sin(z[:, 0]) * k], axis=-1), rtol=1e-14)
+    assert len(list(tmp_path.glob("*.so"))) == 5 and not list(tmp_path.glob("*.tmp"))
+    monkeypatch.setattr(_codegen, "_MEMO", {})
+    again = compile_family("test-bg3", [x * y + 3, sp.sin(x) * 3], [x, y])
+    assert not isinstance(again._native, _codegen._Build) and again.compiled() is not None

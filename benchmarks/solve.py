@@ -13,8 +13,12 @@ the other skills on their files' defaults instead: the giant circle (alpha = 1 a
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 ``--phases`` times the multi-phase skills on their files' defaults: the back tuck and the flyaway
 (each phase's duration, the flight's angular-momentum drift and the largest residual per phase).
+``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
+builds, Ipopt, figures), alternately with and without ``--no-plots``, ``--repeat`` times each: the
+end-to-end wall time beside Ipopt's (read back from solution.json); compare runs made back to
+back, a virtual machine's speed moves.
 
-    python benchmarks/solve.py [--N 20] [--mode dense] [--skills] [--phases]
+    python benchmarks/solve.py [--N 20] [--mode dense] [--skills] [--phases] [--main [--repeat 2]]
 """
 from __future__ import annotations
 
@@ -95,14 +99,38 @@ def phases():
               f"{r['build']:>7.2f} {r['total']:>7.2f} {r['J']:>8.4g}  " + "; ".join(parts), flush=True)
 
 
+def main_command(repeat):
+    import shutil
+    import tempfile
+    import time
+
+    exe = shutil.which("ocframe") or sys.exit("ocframe is not on PATH: pip install -e . first")
+    print(f"{'command':>28} {'status':>8} {'iter':>5} {'Ipopt s':>8} {'end to end s':>13} {'outside Ipopt s':>16} {'J':>9}")
+    for _ in range(repeat):
+        for extra in ([], ["--no-plots"]):
+            with tempfile.TemporaryDirectory() as out:
+                t0 = time.perf_counter()
+                done = subprocess.run([exe, "solve", "--out", out, *extra], capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                d = json.loads((Path(out) / "solution.json").read_text())
+            status = "optimal" if done.returncode == 0 else f"rc {done.returncode}"
+            print(f"{' '.join(['ocframe solve', *extra]):>28} {status:>8} {d['iterations']:>5} {d['wall_time_s']:>8.2f} "
+                  f"{wall:>13.2f} {wall - d['wall_time_s']:>16.2f} {d['J']:>9.6g}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--N", type=int, default=20)
     ap.add_argument("--mode", choices=("knots", "dense"), default="knots")
     ap.add_argument("--skills", action="store_true", help="time the giant circle, somersault, floating handstand")
     ap.add_argument("--phases", action="store_true", help="time the multi-phase skills: back tuck, flyaway")
+    ap.add_argument("--main", action="store_true", help="time the README's main command end to end")
+    ap.add_argument("--repeat", type=int, default=2, help="with --main: runs of each variant")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
+    if args.main:
+        main_command(args.repeat)
+        return
     if args.phases:
         phases()
         return

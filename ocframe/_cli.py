@@ -146,7 +146,8 @@ def cmd_solve(args):
 # The figures of `ocframe solve` are drawn by two worker processes started with the solve: on the
 # other core, while Ipopt runs, they import matplotlib and load the model's kinematics, then each
 # draws its share. Measured on the README's main command (2-core AMD EPYC): 0.98-1.0 s of figures
-# after the solve, against 2.65-2.69 s drawn here one after the other, and Ipopt no slower.
+# after the solve, against 2.65-2.69 s drawn here one after the other, and Ipopt no slower; end to
+# end 1.5-1.8 s less, the workers' warm-up sharing the cores with the first build.
 #: The workers' shares of plot_solution's figures (about equal times on the handstand).
 FIGURE_SHARES = (("torques", "contact", "forces"), ("optima", "stick", "gif"))
 

@@ -156,8 +156,7 @@ def _figure_workers(model_path):
     """The pool of figure workers, warming up; None on a single core, where they would slow the solve."""
     import os
 
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if cores < 2:
+    if (os.cpu_count() or 1) < 2:  # the count the sweeps and the C builds go by
         return None
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

@@ -6,7 +6,8 @@ a fresh subprocess after one warm-up solve has filled the code cache, so the fig
 time, not SymPy derivation time; "total s" is the whole ``solve()`` call (model builds included).
 ``--mode dense`` times the dense-mode solves instead (exact Hessian; knots-mode start and
 refinement rounds included, the rounds listed) beside their knots-mode start, which is the same
-problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's, "x cpu" the
+problem's knots-mode solve: "x knots" is the dense solve's wall time over that one's ("rounds x
+knots" the same for the dense solve's rounds alone, x knots - 1), "x cpu" the
 same ratio of CPU times (which other processes on the machine do not inflate; a virtual machine's
 slower moments they do: compare runs made back to back). ``--skills`` times
 the other skills on their files' defaults instead: the giant circle (alpha = 1 and 0.01), the
@@ -58,6 +59,14 @@ print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.succe
 """
 
 PHASED = [ROOT / "examples" / "back-tuck" / "back-tuck.toml", ROOT / "examples" / "flyaway" / "flyaway.toml"]
+
+
+def rounds_ratio(r, start):
+    """The dense solve's own rounds (its wall time less its knots-mode start's) over that start:
+    x knots is 1 + this, so x knots <= 2 needs the rounds to cost at most one knots-mode solve."""
+    if not start.get("wall_time_s"):
+        return "-"
+    return f"{(r['wall'] - start['wall_time_s']) / start['wall_time_s']:.2f}"
 
 
 def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None):
@@ -161,7 +170,8 @@ def main():
                           f"({start.get('cpu_time_s', float('nan')):.2f} s CPU), "
                           f"J {start.get('J', float('nan')):.4g}; "
                           f"rounds (added points, iterations): "
-                          f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}", flush=True)
+                          f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}; "
+                          f"rounds x knots {rounds_ratio(r, start)}", flush=True)
 
 
 if __name__ == "__main__":

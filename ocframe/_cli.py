@@ -137,8 +137,13 @@ def cmd_solve(args):
         if not args.no_plots:
             _draw_figures(out, workers)
     finally:
+        # Waited for: left running (wait=False), the pool's manager thread can close its wake-up
+        # pipe just as the interpreter's exit hook writes to it (Python 3.11 checks the pipe without
+        # a lock; later versions lock it, CPython gh-125451), and `ocframe solve` ended with
+        # "OSError: [Errno 9] Bad file descriptor" once in three README main commands. The
+        # workers are idle by now: joining them takes milliseconds.
         if workers is not None:
-            workers.shutdown(wait=False, cancel_futures=True)
+            workers.shutdown(wait=True, cancel_futures=True)
     _print_solution(sol, out)
     return 0 if sol.success else 1
 

@@ -63,6 +63,19 @@ def test_failed_solve_prints_the_last_iterate_not_zero(tmp_path, capsys):
     assert (out / "solution.json").exists() and (out / "trajectory.csv").exists()  # the result is kept
 
 
+def test_solve_with_figures_leaves_no_figure_pool_running(tmp_path, capsys):
+    """`ocframe solve` draws its figures in a process pool; it must have joined the pool's manager
+    thread before it returns, or the interpreter's exit hook can write to the pipe that thread is
+    closing and the command ends in an OSError traceback (Python 3.11)."""
+    from concurrent.futures import process
+
+    out = tmp_path / "out"
+    assert main(["solve", str(_problem(tmp_path)), "--out", str(out)]) == 0
+    assert (out / "torques.png").exists()
+    assert [t for t in list(process._threads_wakeups) if t.is_alive()] == []
+    assert "Traceback" not in capsys.readouterr().err
+
+
 FREE = Path(__file__).resolve().parents[1] / "examples" / "handstand" / "free.toml"
 
 

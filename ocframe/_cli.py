@@ -190,6 +190,8 @@ def _warm_figures(model_path):
 
 
 def _share(out, figures=None):
+    """plot_solution by way of this module: submitted to the workers by reference, plot_solution
+    itself would have this process import matplotlib, the workers' job."""
     from ._plots import FIGURES, plot_solution
 
     return plot_solution(out, figures=figures or FIGURES)

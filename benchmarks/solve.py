@@ -14,12 +14,15 @@ the other skills on their files' defaults instead: the giant circle (alpha = 1 a
 somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 1 and 0.01).
 ``--phases`` times the multi-phase skills on their files' defaults: the back tuck and the flyaway
 (each phase's duration, the flight's angular-momentum drift and the largest residual per phase).
-``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
+``--timing`` (with ``--mode dense``) adds Ipopt's own timing statistics for the knots-mode start
+and for the dense rounds together: wall seconds in Ipopt, in its KKT (primal-dual system) solves and
+in the NLP evaluations, each also per iteration -- whether the rounds' cost is the linear algebra of
+their larger KKT systems or ocframe's evaluations. ``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
 builds, Ipopt, figures), alternately with and without ``--no-plots``, ``--repeat`` times each: the
 end-to-end wall time beside Ipopt's (read back from solution.json); compare runs made back to
 back, a virtual machine's speed moves.
 
-    python benchmarks/solve.py [--N 20] [--mode dense] [--skills] [--phases] [--main [--repeat 2]]
+    python benchmarks/solve.py [--N 20] [--mode dense [--timing]] [--skills] [--phases] [--main [--repeat 2]]
 """
 from __future__ import annotations
 
@@ -42,9 +45,18 @@ SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
           (ROOT / "examples" / "handstand" / "floating.toml", 0.01)]
 
 CHILD = """
-import json, sys, time
+import json, os, sys, tempfile, time
+import ocframe._solve as S
 from ocframe._solve import solve
 over = json.loads(sys.argv[2])
+logs = []
+if os.environ.get("OCFRAME_BENCH_TIMING"):  # Ipopt's own timing statistics, one log file per solve
+    run_ipopt = S.run_ipopt
+    def timed_run(*a, **k):
+        logs.append(tempfile.mkstemp(suffix=".ipopt.log")[1])
+        S.DEFAULT_IPOPT.update(output_file=logs[-1], file_print_level=5, print_timing_statistics="yes")
+        return run_ipopt(*a, **k)
+    S.run_ipopt = timed_run
 t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
 total = time.perf_counter() - t0
@@ -55,7 +67,8 @@ print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.succe
                   "violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
                   "duration": sol.duration, "physics": sol.extra.get("physics"),
                   "phases": [{"name": p.extra["phase"]["name"], "duration": p.duration, "J": p.costs.get("J"),
-                              "physics": p.extra.get("physics")} for p in sol.phases]}))
+                              "physics": p.extra.get("physics")} for p in sol.phases],
+                  "ipopt_logs": logs}))
 """
 
 PHASED = [ROOT / "examples" / "back-tuck" / "back-tuck.toml", ROOT / "examples" / "flyaway" / "flyaway.toml"]
@@ -69,11 +82,43 @@ def rounds_ratio(r, start):
     return f"{(r['wall'] - start['wall_time_s']) / start['wall_time_s']:.2f}"
 
 
-def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None):
+def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None, timing=False):
+    import os
+
     over = overrides if overrides is not None else {"alpha": alpha, "N": N, "hessian": hessian, "mode": mode}
+    env = {**os.environ, **({"OCFRAME_BENCH_TIMING": "1"} if timing else {})}
     out = subprocess.run([sys.executable, "-c", CHILD, str(problem), json.dumps(over)],
-                         capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+                         capture_output=True, text=True, check=True, env=env)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    r["ipopt_timing"] = [ipopt_timing(Path(f)) for f in r.pop("ipopt_logs", [])]
+    return r
+
+
+#: Ipopt's timing-statistics lines read by ipopt_timing (wall seconds): all of its own algorithm,
+#: the primal-dual (KKT) system solves within it, and the NLP evaluations ocframe answers.
+TIMING_LINES = {"algorithm": "OverallAlgorithm", "kkt": "PDSystemSolverTotal", "evaluations": "Function Evaluations"}
+
+
+def ipopt_timing(log):
+    """{"iterations", "algorithm", "kkt", "evaluations"} from one Ipopt log written with
+    print_timing_statistics (the log is deleted)."""
+    import re
+
+    text = log.read_text()
+    log.unlink()
+    out = {"iterations": int(re.search(r"Number of Iterations\.*:\s*(\d+)", text).group(1))}
+    for key, label in TIMING_LINES.items():
+        out[key] = float(re.search(re.escape(label) + r"\.*:.*wall:\s*([\d.]+)", text).group(1))
+    return out
+
+
+def timing_line(parts):
+    """One line of --timing: iterations and Ipopt's wall seconds (KKT solves, evaluations) summed."""
+    it = sum(p["iterations"] for p in parts)
+    tot = {k: sum(p[k] for p in parts) for k in TIMING_LINES}
+    return (f"{it} it, {tot['algorithm']:.2f} s in Ipopt: KKT solves {tot['kkt']:.2f} s "
+            f"({1e3 * tot['kkt'] / max(it, 1):.0f} ms/it), evaluations {tot['evaluations']:.2f} s "
+            f"({1e3 * tot['evaluations'] / max(it, 1):.0f} ms/it)")
 
 
 def skills():
@@ -135,6 +180,8 @@ def main():
     ap.add_argument("--phases", action="store_true", help="time the multi-phase skills: back tuck, flyaway")
     ap.add_argument("--main", action="store_true", help="time the README's main command end to end")
     ap.add_argument("--repeat", type=int, default=2, help="with --main: runs of each variant")
+    ap.add_argument("--timing", action="store_true",
+                    help="with --mode dense: Ipopt's own timing statistics of the knots-mode start and the rounds")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
     if args.main:
@@ -156,7 +203,7 @@ def main():
     for problem in HANDSTANDS:
         for alpha in (1.0, 0.01):
             for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
-                r = run(alpha, args.N, hessian, args.mode, problem=problem)
+                r = run(alpha, args.N, hessian, args.mode, problem=problem, timing=args.timing)
                 status = "optimal" if r["success"] else r["status"][:10]
                 start = r["start"] or {}
                 ratio = (f" {r['wall'] / start['wall_time_s']:>7.2f} {r['cpu'] / start['cpu_time_s']:>6.2f}"
@@ -172,6 +219,10 @@ def main():
                           f"rounds (added points, iterations): "
                           f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}; "
                           f"rounds x knots {rounds_ratio(r, start)}", flush=True)
+                    if args.timing and r["ipopt_timing"]:
+                        first, rest = r["ipopt_timing"][:1], r["ipopt_timing"][1:]
+                        print(f"{'':>12} Ipopt, knots-mode start: {timing_line(first)}", flush=True)
+                        print(f"{'':>12} Ipopt, dense rounds:     {timing_line(rest)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ A failed or interrupted solve is data, not an exception: it returns a Solution w
 """
 from __future__ import annotations
 
+import contextlib
 import copy
+import gc
 import json
 import math
 import signal
@@ -78,6 +80,25 @@ def _model(path):
     return _MODELS[key]
 
 
+@contextlib.contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off for the duration (restored as it was). A Pyomo model
+    is hundreds of thousands of tracked objects built in one go, and each full collection the
+    growing heap triggers walks all of them: measured on the README's main problem (2-core AMD
+    EPYC), three dense builds took 3.9 s with the collector on and 0.9 s with it off, and the
+    whole solve() 4-5 s less, the same 376 iterations and optimum. Nothing is lost: the garbage
+    (earlier rounds' models, whose Pyomo components refer to each other) is collected when the
+    collector runs again; the process peaks about 100 MB higher meanwhile."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+@_collector_paused()
 def build(problem: Problem, guess=None) -> Built:
     """The Pyomo model of a problem (see ocframe.transcription for its layout)."""
     t0 = time.perf_counter()
@@ -204,6 +225,7 @@ class _Interrupt:
             signal.signal(signal.SIGINT, self._old)
 
 
+@_collector_paused()
 def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     """Solve a problem (a Problem or the path of a problem file). ``progress(it, obj, inf_pr,
     inf_du)`` is called at each Ipopt iteration; ``guess`` may be a Solution to start from.

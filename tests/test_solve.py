@@ -152,6 +152,31 @@ def _problem_file(tmp_path, text, name="bad.toml"):
     return path
 
 
+def test_solve_and_build_leave_the_garbage_collector_as_they_found_it():
+    """solve() and build() pause Python's cyclic collector while they run (a Pyomo model is too
+    many objects for it to walk again and again); they must hand it back in every case: after an
+    optimum, after bad input, and left off when the caller had it off."""
+    import gc
+
+    seen = []
+    assert gc.isenabled()
+    sol = solve(DOUBLE_INTEGRATOR, overrides={"N": 2}, progress=lambda *_: seen.append(gc.isenabled()))
+    assert sol.success and seen and not any(seen)  # off during Ipopt's iterations
+    assert gc.isenabled()
+    with pytest.raises(OcframeError, match="spline-c4"):
+        build(load_problem(DOUBLE_INTEGRATOR, {"scheme": "spline-c4"}))
+    assert gc.isenabled()
+    with pytest.raises(OcframeError, match="spline-c4"):
+        solve(DOUBLE_INTEGRATOR, overrides={"scheme": "spline-c4"})
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        solve(DOUBLE_INTEGRATOR, overrides={"N": 2})
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
 def test_unknown_parameter_override():
     with pytest.raises(OcframeError, match=r"--set Nx: no such parameter; \[parameters\] defines N, scheme"):
         load_problem(DOUBLE_INTEGRATOR, {"Nx": 3})

@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -83,8 +85,6 @@ def rounds_ratio(r, start):
 
 
 def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None, timing=False):
-    import os
-
     over = overrides if overrides is not None else {"alpha": alpha, "N": N, "hessian": hessian, "mode": mode}
     env = {**os.environ, **({"OCFRAME_BENCH_TIMING": "1"} if timing else {})}
     out = subprocess.run([sys.executable, "-c", CHILD, str(problem), json.dumps(over)],
@@ -102,8 +102,6 @@ TIMING_LINES = {"algorithm": "OverallAlgorithm", "kkt": "PDSystemSolverTotal", "
 def ipopt_timing(log):
     """{"iterations", "algorithm", "kkt", "evaluations"} from one Ipopt log written with
     print_timing_statistics (the log is deleted)."""
-    import re
-
     text = log.read_text()
     log.unlink()
     out = {"iterations": int(re.search(r"Number of Iterations\.*:\s*(\d+)", text).group(1))}
@@ -220,8 +218,10 @@ def main():
                           f"{[(h['added_points'], h['iterations']) for h in r['rounds']]}; "
                           f"rounds x knots {rounds_ratio(r, start)}", flush=True)
                     if args.timing and r["ipopt_timing"]:
-                        first, rest = r["ipopt_timing"][:1], r["ipopt_timing"][1:]
-                        print(f"{'':>12} Ipopt, knots-mode start: {timing_line(first)}", flush=True)
+                        k = 1 if start.get("iterations") else 0  # the first log is the knots-mode start's
+                        first, rest = r["ipopt_timing"][:k], r["ipopt_timing"][k:]
+                        if first:
+                            print(f"{'':>12} Ipopt, knots-mode start: {timing_line(first)}", flush=True)
                         print(f"{'':>12} Ipopt, dense rounds:     {timing_line(rest)}", flush=True)
 
 

@@ -17,12 +17,15 @@ somersault flight (alpha = 1 and 0.01) and the floating-base handstand (alpha = 
 ``--timing`` (with ``--mode dense``) adds Ipopt's own timing statistics for the knots-mode start
 and for the dense rounds together: wall seconds in Ipopt, in its KKT (primal-dual system) solves and
 in the NLP evaluations, each also per iteration -- whether the rounds' cost is the linear algebra of
-their larger KKT systems or ocframe's evaluations. ``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
+their larger KKT systems or ocframe's evaluations. ``--oracle`` (with ``--mode dense``) adds, per
+problem, one dense solve that knows in advance where the rounds end: cold from the same knots-mode
+start, with the last round's constraint points and held subintervals, no refinement -- the best any
+choice of points could do with one solve ("x knots" for that solve after its start). ``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
 builds, Ipopt, figures), alternately with and without ``--no-plots``, ``--repeat`` times each: the
 end-to-end wall time beside Ipopt's (read back from solution.json); compare runs made back to
 back, a virtual machine's speed moves.
 
-    python benchmarks/solve.py [--N 20] [--mode dense [--timing]] [--skills] [--phases] [--main [--repeat 2]]
+    python benchmarks/solve.py [--N 20] [--mode dense [--timing] [--oracle]] [--skills] [--phases] [--main [--repeat 2]]
 """
 from __future__ import annotations
 
@@ -59,9 +62,32 @@ if os.environ.get("OCFRAME_BENCH_TIMING"):  # Ipopt's own timing statistics, one
         S.DEFAULT_IPOPT.update(output_file=logs[-1], file_print_level=5, print_timing_statistics="yes")
         return run_ipopt(*a, **k)
     S.run_ipopt = timed_run
+oracle = {}
+if os.environ.get("OCFRAME_BENCH_ORACLE"):  # keep the knots-mode start and the last round's points
+    import copy
+    knots_start, refine = S._knots_start, S._refine
+    def kept_start(problem, guess, progress):
+        oracle["problem"] = copy.deepcopy(problem)
+        oracle["guess"], oracle["start"] = out = knots_start(problem, guess, progress)
+        return out
+    def kept_refine(problem, *a, **k):
+        out = refine(problem, *a, **k)
+        oracle["hold"], oracle["times"] = copy.deepcopy(problem.hold), list(problem.parameterization.options.get("extra_times", []))
+        return out
+    S._knots_start, S._refine = kept_start, kept_refine
 t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
 total = time.perf_counter() - t0
+if oracle.get("start") is not None:  # one dense solve, cold from the same start, with the last round's points
+    S._knots_start, S._refine = knots_start, refine
+    problem = oracle["problem"]
+    problem.hold = oracle["hold"]
+    problem.parameterization.options["extra_times"] = oracle["times"]
+    problem.solver = {**problem.solver, "refine": 0}
+    one = S.solve_built(S.build(problem, oracle["guess"]))
+    oracle = {"iterations": one.iterations, "wall": one.wall_time_s, "J": one.costs.get("J"), "success": one.success,
+              "points": len(oracle["times"]),
+              "violation": max((v["relative"] for v in one.violations.values()), default=0.0)}
 print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.success, "iterations": sol.iterations,
                   "wall": sol.wall_time_s, "cpu": sol.cpu_time_s, "eval": sol.eval_time_s, "build": sol.build_time_s,
                   "J": sol.costs.get("J"), "J_s": sol.costs.get("J_s"), "J_e": sol.costs.get("J_e"),
@@ -70,7 +96,7 @@ print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.succe
                   "duration": sol.duration, "physics": sol.extra.get("physics"),
                   "phases": [{"name": p.extra["phase"]["name"], "duration": p.duration, "J": p.costs.get("J"),
                               "physics": p.extra.get("physics")} for p in sol.phases],
-                  "ipopt_logs": logs}))
+                  "ipopt_logs": logs, "oracle": oracle or None}))
 """
 
 PHASED = [ROOT / "examples" / "back-tuck" / "back-tuck.toml", ROOT / "examples" / "flyaway" / "flyaway.toml"]
@@ -84,9 +110,10 @@ def rounds_ratio(r, start):
     return f"{(r['wall'] - start['wall_time_s']) / start['wall_time_s']:.2f}"
 
 
-def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None, timing=False):
+def run(alpha, N, hessian, mode="knots", problem=PROBLEM, overrides=None, timing=False, oracle=False):
     over = overrides if overrides is not None else {"alpha": alpha, "N": N, "hessian": hessian, "mode": mode}
-    env = {**os.environ, **({"OCFRAME_BENCH_TIMING": "1"} if timing else {})}
+    env = {**os.environ, **({"OCFRAME_BENCH_TIMING": "1"} if timing else {}),
+           **({"OCFRAME_BENCH_ORACLE": "1"} if oracle else {})}
     out = subprocess.run([sys.executable, "-c", CHILD, str(problem), json.dumps(over)],
                          capture_output=True, text=True, check=True, env=env)
     r = json.loads(out.stdout.strip().splitlines()[-1])
@@ -180,6 +207,8 @@ def main():
     ap.add_argument("--repeat", type=int, default=2, help="with --main: runs of each variant")
     ap.add_argument("--timing", action="store_true",
                     help="with --mode dense: Ipopt's own timing statistics of the knots-mode start and the rounds")
+    ap.add_argument("--oracle", action="store_true",
+                    help="with --mode dense: also one dense solve that knows the last round's points from the start")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
     if args.main:
@@ -201,7 +230,7 @@ def main():
     for problem in HANDSTANDS:
         for alpha in (1.0, 0.01):
             for hessian in (("exact", "limited-memory") if args.mode == "knots" else ("exact",)):
-                r = run(alpha, args.N, hessian, args.mode, problem=problem, timing=args.timing)
+                r = run(alpha, args.N, hessian, args.mode, problem=problem, timing=args.timing, oracle=args.oracle)
                 status = "optimal" if r["success"] else r["status"][:10]
                 start = r["start"] or {}
                 ratio = (f" {r['wall'] / start['wall_time_s']:>7.2f} {r['cpu'] / start['cpu_time_s']:>6.2f}"
@@ -223,6 +252,11 @@ def main():
                         if first:
                             print(f"{'':>12} Ipopt, knots-mode start: {timing_line(first)}", flush=True)
                         print(f"{'':>12} Ipopt, dense rounds:     {timing_line(rest)}", flush=True)
+                    o = r.get("oracle")
+                    if o and start.get("wall_time_s"):
+                        print(f"{'':>12} oracle, one cold solve with the last round's {o['points']} points: "
+                              f"{o['iterations']} it, {o['wall']:.2f} s, J {o['J']:.4g}, violation "
+                              f"{o['violation']:.1e}; x knots {1 + o['wall'] / start['wall_time_s']:.2f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -51,21 +51,23 @@ SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
 
 CHILD = """
 import json, os, sys, tempfile, time
+import ocframe._ipopt as I
 import ocframe._solve as S
-from ocframe._solve import solve
+from ocframe import build, solve
+from ocframe._ipopt import solve_built
 over = json.loads(sys.argv[2])
 logs = []
 if os.environ.get("OCFRAME_BENCH_TIMING"):  # Ipopt's own timing statistics, one log file per solve
-    run_ipopt = S.run_ipopt
+    run_ipopt = I.run_ipopt
     def timed_run(*a, **k):
         logs.append(tempfile.mkstemp(suffix=".ipopt.log")[1])
-        S.DEFAULT_IPOPT.update(output_file=logs[-1], file_print_level=5, print_timing_statistics="yes")
+        I.DEFAULT_IPOPT.update(output_file=logs[-1], file_print_level=5, print_timing_statistics="yes")
         return run_ipopt(*a, **k)
-    S.run_ipopt = timed_run
+    I.run_ipopt = timed_run
 oracle = {}
 if os.environ.get("OCFRAME_BENCH_ORACLE"):  # keep the knots-mode start and the last round's points
     import copy
-    knots_start, refine = S._knots_start, S._refine
+    knots_start, refine = S._knots_start, S.refine_dense
     def kept_start(problem, guess, progress):
         oracle["problem"] = copy.deepcopy(problem)
         oracle["guess"], oracle["start"] = out = knots_start(problem, guess, progress)
@@ -74,17 +76,17 @@ if os.environ.get("OCFRAME_BENCH_ORACLE"):  # keep the knots-mode start and the 
         out = refine(problem, *a, **k)
         oracle["hold"], oracle["times"] = copy.deepcopy(problem.hold), list(problem.parameterization.options.get("extra_times", []))
         return out
-    S._knots_start, S._refine = kept_start, kept_refine
+    S._knots_start, S.refine_dense = kept_start, kept_refine
 t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
 total = time.perf_counter() - t0
 if oracle.get("start") is not None:  # one dense solve, cold from the same start, with the last round's points
-    S._knots_start, S._refine = knots_start, refine
+    S._knots_start, S.refine_dense = knots_start, refine
     problem = oracle["problem"]
     problem.hold = oracle["hold"]
     problem.parameterization.options["extra_times"] = oracle["times"]
     problem.solver = {**problem.solver, "refine": 0}
-    one = S.solve_built(S.build(problem, oracle["guess"]))
+    one = solve_built(build(problem, oracle["guess"]))
     oracle = {"iterations": one.iterations, "wall": one.wall_time_s, "J": one.costs.get("J"), "success": one.success,
               "points": len(oracle["times"]),
               "violation": max((v["relative"] for v in one.violations.values()), default=0.0)}

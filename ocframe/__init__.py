@@ -13,7 +13,9 @@ from ._nlp import OcframeNLP
 from ._problem import Problem, load_problem
 from ._registry import available as available_plugins
 from ._registry import load as load_plugin
-from ._solve import Solution, build, solve
+from ._build import build
+from ._solution import Solution
+from ._solve import solve
 from .protocols import (Auxiliary, Context, Contribution, Integral, Option, Plugin,
                         PointwiseConstraint)
 

@@ -1,6 +1,6 @@
 """``ocframe check DIR``: run every installed checker on a saved solution.
 
-Each plugin of the ``ocframe.checkers`` group gets the loaded :class:`~ocframe._solve.Solution` and
+Each plugin of the ``ocframe.checkers`` group gets the loaded :class:`~ocframe.Solution` and
 its declared default options; the results go to ``DIR/checks.json`` keyed by checker name, and a
 table per checker is printed. A checker that raises is reported (``{"error": ...}``) without
 stopping the others.
@@ -13,7 +13,7 @@ import traceback
 from pathlib import Path
 
 from . import _registry
-from ._solve import Solution, _jsonable
+from ._solution import Solution, _jsonable
 from .protocols import check_options
 
 

@@ -97,7 +97,7 @@ def _print_body(sol, pre):
         if isinstance(v, (int, float)):
             print(f"{pre}  {k:<16} {v:.6g}")
     if sol.violations:
-        from ._solve import describe_violation
+        from ._solution import describe_violation
 
         print(f"{pre}  largest violation of each path constraint on the saved grid (50 points per subinterval):")
         for name, v in sol.violations.items():

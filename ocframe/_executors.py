@@ -169,7 +169,8 @@ def run_start(task: dict) -> dict:
             raise _TimeLimit
 
     try:
-        from ._solve import Solution, solve
+        from ._solution import Solution
+        from ._solve import solve
         from ._sweep import perturbed_guess
         from ._problem import load_problem
 

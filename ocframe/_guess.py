@@ -50,7 +50,7 @@ def guess_trajectory(ctx):
         raise OcframeError(f"[guess]: unknown key {sorted(unknown)[0]!r}; the keys are initial, final, "
                            "postures, from")
     if "from" in g:
-        from ._solve import Solution
+        from ._solution import Solution
 
         path = Path(g["from"])
         if not path.is_absolute():

@@ -48,7 +48,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from ._errors import OcframeError  # noqa: E402
-from ._solve import Solution  # noqa: E402
+from ._solution import Solution  # noqa: E402
 
 __all__ = ["plot_solution", "plot_comparison", "plot_optima", "stick_segments"]
 

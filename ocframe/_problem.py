@@ -67,7 +67,7 @@ class Problem:
     report: dict = field(default_factory=dict)
     duration_bounds: tuple | None = None  # (lower, upper) of a free duration, None when fixed
     # Dense-mode refinement's choice ({"<block>.<constraint>": subintervals per row}): where each
-    # row of a path constraint is held between the knots. None: everywhere (ocframe._solve.held_pieces).
+    # row of a path constraint is held between the knots. None: everywhere (ocframe._refine.held_pieces).
     hold: dict | None = None
 
 

@@ -242,7 +242,7 @@ class _State:
 def _finish_point(st: _State, tol: Tolerances):
     """Pick the best start, copy it as the point's own solution, return the point record; the
     record's sweep.optima groups the starts into distinct local optima (ocframe.optima)."""
-    from ._solve import Solution
+    from ._solution import Solution
     from .optima import group
 
     p = st.point

@@ -53,9 +53,14 @@ import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
 
+from ._build import build, refines
 from ._errors import OcframeError
-from ._problem import Problem, _duration, _resolve, problem_from
+from ._ipopt import run_ipopt
 from ._pointwise import add_constraint_family
+from ._problem import Problem, _duration, _resolve, problem_from
+from ._refine import (DEFAULT_REFINE, count_earlier, element_residuals, lay_out_mesh_round, lay_out_round,
+                      mesh_round_solver, refinement_round, residual_tol, violated_fractions)
+from ._solution import Solution, read_solution
 
 TRANSITIONS = ("continuous", "impact")
 _PHASE_KEYS = {"name", "duration", "transition", "model", "parameterization", "cost", "constraints", "guess"}
@@ -168,7 +173,7 @@ def _check_total(name, phases, total):
 @dataclass
 class BuiltPhases:
     problem: PhasedProblem
-    phases: list  # one ocframe._solve.Built per phase
+    phases: list  # one ocframe._build.Built per phase
     model: pyo.ConcreteModel  # holds the phases' models as blocks phase_<k>
     impulses: dict  # phase index -> (labels, the impulse Var)
     build_time: float
@@ -187,8 +192,6 @@ def _phase_guess(guess, k):
 
 
 def build_phases(pp: PhasedProblem, guess=None) -> BuiltPhases:
-    from ._solve import build
-
     t0 = time.perf_counter()
     root = pyo.ConcreteModel()
     builts, terms = [], []
@@ -329,14 +332,12 @@ def _total_duration(pp, root, builts):
 
 def solve_phases(pp: PhasedProblem, guess=None, progress=None):
     """One Ipopt run over all phases; the Solution holds one Solution per phase (``phases``). In
-    dense mode, refinement as for one phase (ocframe._solve._refine): the grid times where a
+    dense mode, refinement as for one phase (ocframe._refine.refine_dense): the grid times where a
     phase's path constraints are violated become constraint points of that phase, and all phases
     are solved again from the previous solution. With ``[solver] residual_tol`` (N m), mesh
-    refinement as for one phase (ocframe._solve._refine_mesh): the elements of any phase whose
+    refinement as for one phase (ocframe._refine.refine_mesh): the elements of any phase whose
     equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
     again (at most ``mesh_rounds``, default 4)."""
-    from ._solve import _element_residuals, lay_out_mesh_round, mesh_round_solver, residual_tol
-
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
         part = _phase_guess(guess, k) if guess is not None and not isinstance(guess, dict) else None
@@ -349,7 +350,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
         return sol
     history, rounds = [], int(pp.solver.get("mesh_rounds", 4))
     for k in range(rounds + 1):
-        worst = [_element_residuals(p) for p in sol.phases]
+        worst = [element_residuals(p) for p in sol.phases]
         bad = [np.nonzero(w > tol)[0] for w in worst]
         history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
                         "split": sum(map(len, bad)), "per_phase": {p.extra["phase"]["name"]: {
@@ -368,9 +369,7 @@ def solve_phases(pp: PhasedProblem, guess=None, progress=None):
 def _continued(new, earlier):
     """A solve continued from ``earlier`` reports the iterations and times of both, the whole and
     each phase alike (one Ipopt run per round for all phases: the same totals)."""
-    from ._solve import _count_earlier
-
-    _count_earlier(new, earlier)
+    count_earlier(new, earlier)
     for part in new.phases:
         part.iterations, part.wall_time_s, part.cpu_time_s, part.eval_time_s = (
             new.iterations, new.wall_time_s, new.cpu_time_s, new.eval_time_s)
@@ -379,8 +378,6 @@ def _continued(new, earlier):
 
 def _solve_refined(pp, guess, progress):
     """One solve of all phases and its dense-mode refinement rounds."""
-    from ._solve import DEFAULT_REFINE, lay_out_round, refinement_round, run_ipopt, violated_fractions
-
     rounds = int(pp.solver.get("refine", DEFAULT_REFINE))
     tol = float(pp.solver.get("refine_tol", 1e-6))
     added = [[t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]
@@ -405,14 +402,10 @@ def _solve_refined(pp, guess, progress):
 
 def _refines(ph):
     """Whether the phase's parameterization takes refinement's points (dense mode, "refine")."""
-    from ._solve import refines
-
     return refines(ph.problem)
 
 
 def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
-    from ._solve import Solution, _solution
-
     pp = built.problem
     parts, start = [], 0.0
     for k, (ph, b) in enumerate(zip(pp.phases, built.phases)):
@@ -421,7 +414,7 @@ def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
                 if getattr(c, "_ocframe_family", None) is not None}
         own = dict(info)
         own["obj_val"] = float(sum(float(c) * pyo.value(comp) for c, comp in m.objective._ocframe_terms))
-        sol = _solution(b, nlp, own, wall, history, hessian, interrupted, families=fams)
+        sol = read_solution(b, nlp, own, wall, history, hessian, interrupted, families=fams)
         sol.extra["phase"] = {"name": ph.name, "index": k, "start": start, "transition": ph.transition}
         if k in built.impulses:
             labels, var = built.impulses[k]

@@ -20,7 +20,7 @@ import pytest
 
 from ocframe._model import load_model
 from ocframe._problem import load_problem
-from ocframe._solve import solve
+from ocframe import solve
 from conftest import phase
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "back-tuck"

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe._solve import solve
+from ocframe import solve
 
 DATA = Path(__file__).resolve().parent / "data"
 PLUGINS = DATA / "plugins"

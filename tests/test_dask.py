@@ -385,7 +385,7 @@ def test_optima_in_report_table_and_plot(handstand_pool):
     from PIL import Image
 
     from ocframe._plots import plot_solution
-    from ocframe._solve import Solution
+    from ocframe import Solution
     from ocframe.optima import Tolerances, distance, motion, same_J
 
     info = json.loads((handstand_pool / "alpha=0.01" / "solution.json").read_text())["sweep"]

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe._solve import solve
+from ocframe import solve
 
 PROBLEM = Path(__file__).resolve().parent / "data" / "plugins" / "rotor_energetic.toml"
 J_E_CONTINUOUS = 1.372583  # (b t1)^2 with b = 8, t1 = (1 - sqrt(1 - 4/8)) / 2

@@ -10,7 +10,7 @@ import pytest
 
 from ocframe._model import load_model
 from ocframe._problem import load_problem
-from ocframe._solve import Solution, solve
+from ocframe import Solution, solve
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "handstand"
 Q_T = np.radians([87.0, 0.0, 0.0, 0.0, 0.0, 30.0, 0.0, 0.0, 30.0])

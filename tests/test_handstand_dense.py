@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from ocframe._solve import solve
+from ocframe import solve
 
 FREE = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "free.toml"
 CONSTRAINED = FREE.parent / "constrained.toml"

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ocframe._problem import load_problem
-from ocframe._solve import build, solve
+from ocframe import build, solve
 from ocframe.transcription import Transcription, held_points
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -78,7 +78,7 @@ def test_torques_only_the_dynamics_read_are_dropped_and_set_by_inverse_dynamics(
     assert not np.isin(dropped, tr.sets["quadrature"]).any()
     assert len(tr.model.dynamics) == len(tr.sets["dynamics"]) - len(dropped)
     assert all(tr.model.tau[int(p_), 0].fixed for p_ in dropped)
-    from ocframe._solve import solve_built
+    from ocframe._ipopt import solve_built
 
     assert solve_built(b).success
     u = np.array([tr.model.tau[int(i), 0].value for i in dropped])
@@ -88,10 +88,10 @@ def test_torques_only_the_dynamics_read_are_dropped_and_set_by_inverse_dynamics(
 
 
 class _FakeRound:
-    """What _refine reads of a solved round: its grid violations and slacks per family."""
+    """What refine_dense reads of a solved round: its grid violations and slacks per family."""
 
     def __init__(self, t, rel, slack):
-        from ocframe._solve import Solution
+        from ocframe import Solution
 
         self._violation_rows = (t, rel)
         self._family_rows = {"c3_joint_range.q": (rel[:, None], slack[:, None])}
@@ -108,7 +108,7 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
     held (rows it satisfies, zero multipliers): refinement ends there instead of solving again. A
     violation left at one of the constraint points already added (on a subinterval where the family
     is not held yet) is no such grid: refinement holds it there and solves again."""
-    import ocframe._solve as S
+    import ocframe._refine as R
 
     p = load_problem(DATA / "state_constrained.toml", {"scheme": "spline-c3"})
     p.parameterization.options["mode"] = "dense"
@@ -125,9 +125,9 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
         transcription = type("Tr", (), {"times": np.zeros(100)})()
 
     calls = []
-    monkeypatch.setattr(S, "build", lambda problem, guess=None: calls.append("build") or SimpleBuilt())
-    monkeypatch.setattr(S, "solve_built", lambda built, progress=None, warm=None: calls.append("solve")
+    monkeypatch.setattr(R, "build", lambda problem, guess=None: calls.append("build") or SimpleBuilt())
+    monkeypatch.setattr(R, "solve_built", lambda built, progress=None, warm=None: calls.append("solve")
                         or _FakeRound(t, np.zeros_like(t), np.ones_like(t)))
-    out = S._refine(p, SimpleBuilt(), _FakeRound(t, rel, slack), None)
+    out = R.refine_dense(p, SimpleBuilt(), _FakeRound(t, rel, slack), None)
     assert ("solve" in calls) == resolves
     assert len(out.extra["refinement"]) == (2 if resolves else 1)

@@ -19,7 +19,7 @@ import pytest
 
 from ocframe._nlp import OcframeNLP
 from ocframe._problem import PluginSpec, load_problem
-from ocframe._solve import build, solve
+from ocframe import build, solve
 
 DATA = Path(__file__).resolve().parent / "data"
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,7 +11,7 @@ PNG_MIN_BYTES = 10_000
 
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
-    from ocframe._solve import solve
+    from ocframe import solve
 
     sol = solve(ROOT / "examples" / "handstand" / "free.toml", overrides={"N": 3})
     out = tmp_path_factory.mktemp("hs3")

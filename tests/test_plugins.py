@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from ocframe import OcframeError, PluginError, _registry
-from ocframe._solve import solve
+from ocframe import solve
 from ocframe.protocols import REQUIRED, Option, Plugin, check_options
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ import pytest
 
 from ocframe import _registry
 from ocframe._checks import run_checks
-from ocframe._solve import Solution, solve
+from ocframe import Solution, solve
 from ocframe.pmp import elementary_max
 from ocframe.protocols import check_options
 

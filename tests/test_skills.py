@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from ocframe import OcframeError, load_model
 from ocframe._problem import load_problem
-from ocframe._solve import solve
+from ocframe import solve
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
@@ -74,7 +74,7 @@ def _at_guess(problem, guess):
     """(J, largest row violation, largest bound violation) of the problem's NLP at the point that
     building it from ``guess`` lays out (the torques and contact forces from the motion)."""
     from ocframe._nlp import OcframeNLP
-    from ocframe._solve import build
+    from ocframe import build
 
     nlp = OcframeNLP(build(problem, guess).transcription.model)
     x = nlp.init_primals()

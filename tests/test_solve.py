@@ -19,7 +19,7 @@ from scipy.integrate import solve_bvp
 
 from ocframe._errors import OcframeError
 from ocframe._problem import load_problem
-from ocframe._solve import Solution, build, solve
+from ocframe import Solution, build, solve
 
 DATA = Path(__file__).resolve().parent / "data"
 DOUBLE_INTEGRATOR = DATA / "double_integrator.toml"

@@ -11,7 +11,7 @@ import pytest
 
 from ocframe._errors import OcframeError
 from ocframe._problem import load_problem
-from ocframe._solve import Solution
+from ocframe import Solution
 from ocframe._sweep import load_sweep, perturbed_guess, run_sweep, sweep_points
 
 DATA = Path(__file__).resolve().parent / "data"

@@ -6,7 +6,7 @@ import pytest
 
 from ocframe import OcframeError
 from ocframe._cli import main
-from ocframe._solve import solve
+from ocframe import solve
 
 DATA = Path(__file__).resolve().parent / "data"
 

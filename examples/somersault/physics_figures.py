@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ocframe._model import load_model
-from ocframe._solve import Solution
+from ocframe import Solution
 
 HERE = Path(__file__).resolve().parent
 

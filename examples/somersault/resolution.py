@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ocframe._model import load_model
-from ocframe._solve import Solution, solve
+from ocframe import Solution, solve
 
 HERE = Path(__file__).resolve().parent
 

@@ -86,7 +86,11 @@ if oracle.get("start") is not None:  # one dense solve, cold from the same start
     problem.hold = oracle["hold"]
     problem.parameterization.options["extra_times"] = oracle["times"]
     problem.solver = {**problem.solver, "refine": 0}
+    kept = len(logs)
     one = solve_built(build(problem, oracle["guess"]))
+    for log in logs[kept:]:  # --timing reports the dense solve's own logs, not this one's
+        os.remove(log)
+    del logs[kept:]
     oracle = {"iterations": one.iterations, "wall": one.wall_time_s, "J": one.costs.get("J"), "success": one.success,
               "points": len(oracle["times"]),
               "violation": max((v["relative"] for v in one.violations.values()), default=0.0)}

@@ -32,7 +32,7 @@ Ipopt's own timing statistics give the KKT (primal-dual system) seconds.
 from __future__ import annotations
 
 import argparse
-import re
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -51,16 +51,8 @@ from ocframe._refine import held_pieces
 from ocframe._solution import SAMPLES_PER_INTERVAL, read_solution
 from ocframe_std.spline_c3 import _bspline
 
-ROOT = Path(__file__).resolve().parent.parent
-TIMING = {"algorithm": "OverallAlgorithm", "kkt": "PDSystemSolverTotal", "evaluations": "Function Evaluations"}
-
-
-def ipopt_timing(log):
-    text = Path(log).read_text()
-    out = {"iterations": int(re.search(r"Number of Iterations\.*:\s*(\d+)", text).group(1))}
-    for key, label in TIMING.items():
-        out[key] = float(re.search(re.escape(label) + r"\.*:.*wall:\s*([\d.]+)", text).group(1))
-    return out
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from solve import ROOT, ipopt_timing  # noqa: E402  (benchmarks/solve.py's reader of Ipopt's timing log)
 
 
 def timed(problem):
@@ -231,7 +223,7 @@ def main():
     opts, log = timed(p)
     p.solver = {**p.solver, "ipopt": opts}
     start = solve_built(build(p))
-    t0 = ipopt_timing(log)
+    t0 = ipopt_timing(Path(log))
     print(f"{args.problem}, alpha = {args.alpha:g}: knots-mode solve {t0['iterations']} it, {t0['algorithm']:.2f} s in "
           f"Ipopt (KKT {t0['kkt']:.2f} s, {1e3 * t0['kkt'] / t0['iterations']:.0f} ms/it), J {start.costs['J']:.5g}")
 
@@ -284,7 +276,7 @@ def main():
     t = time.perf_counter()
     x, info = cy.solve(nlp.init_primals())
     wall = time.perf_counter() - t
-    t1 = ipopt_timing(log)
+    t1 = ipopt_timing(Path(log))
     base.load_into_model(x)
     base.cpu_time = 0.0
     sol = read_solution(b, base, {**info, "mult_g": info["mult_g"][:nlp.mb]}, wall, history, "exact", False)

@@ -387,7 +387,7 @@ def _solve_refined(pp, guess, progress):
         built = build_phases(pp, guess if sol is None else sol)
         new = combine(built, *run_ipopt(built.model, pp, progress))
         sol = new if sol is None else _continued(new, sol)
-        times = [violated_fractions(p, a, tol) if _refines(ph) else []
+        times = [violated_fractions(p, a, tol) if refines(ph.problem) else []
                  for ph, p, a in zip(pp.phases, sol.phases, added)]
         history.append(refinement_round(k, sol, sum(map(len, times)), history))
         if not any(times) or sol.status not in (0, 1) or k == rounds:
@@ -398,11 +398,6 @@ def _solve_refined(pp, guess, progress):
     if len(history) > 1 or history[0]["added_points"]:
         sol.extra["refinement"] = history
     return sol
-
-
-def _refines(ph):
-    """Whether the phase's parameterization takes refinement's points (dense mode, "refine")."""
-    return refines(ph.problem)
 
 
 def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):

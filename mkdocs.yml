@@ -74,10 +74,10 @@ nav:
       - Plugins: plugins.md
   - API reference:
       - ocframe: api.md
-      - ocframe.protocols: api-protocols.md
-      - ocframe.transcription: api-transcription.md
-      - ocframe.spline: api-spline.md
-      - ocframe.physics: api-physics.md
-      - ocframe.phases: api-phases.md
-      - ocframe.pmp: api-pmp.md
-      - ocframe.records: api-records.md
+      - ocframe.core.protocols: api-protocols.md
+      - ocframe.transcription.assembly: api-transcription.md
+      - ocframe.transcription.spline: api-spline.md
+      - ocframe.model.physics: api-physics.md
+      - ocframe.solver.phases: api-phases.md
+      - ocframe.analysis.pmp: api-pmp.md
+      - ocframe.problem.records: api-records.md

@@ -40,16 +40,17 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sps
 import sympy as sp
+from ocframe_std.spline_c3 import _bspline
 from pyomo.contrib.pynumero.interfaces.cyipopt_interface import CyIpoptNLP
 
 from ocframe import build, load_problem
-from ocframe._codegen import compile_family
-from ocframe._ipopt import DEFAULT_IPOPT, solve_built
-from ocframe._nlp import OcframeNLP, _Scatter
-from ocframe._pointwise import as_rows, used_inputs
-from ocframe._refine import held_pieces
-from ocframe._solution import SAMPLES_PER_INTERVAL, read_solution
-from ocframe_std.spline_c3 import _bspline
+from ocframe.codegen.family import compile_family
+from ocframe.results.solution import SAMPLES_PER_INTERVAL
+from ocframe.solver.ipopt import DEFAULT_IPOPT, solve_built
+from ocframe.solver.nlp import OcframeNLP, _Scatter
+from ocframe.solver.reading import read_solution
+from ocframe.solver.refine import held_pieces
+from ocframe.transcription.pointwise import as_rows, used_inputs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solve import ROOT, ipopt_timing  # noqa: E402  (benchmarks/solve.py's reader of Ipopt's timing log)

@@ -30,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solve import CHILD, ROOT  # noqa: E402  (the same child solve as benchmarks/solve.py)
 
-from ocframe._problem import parse_overrides  # noqa: E402  (what `ocframe solve --set` reads)
+from ocframe.problem.problem import parse_overrides  # noqa: E402  (what `ocframe solve --set` reads)
 
 KERNELS = ["Haswell", "Sandybridge", "Nehalem", "Prescott", "Core2", "Barcelona", "Penryn", "Atom"]
 

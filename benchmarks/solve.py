@@ -51,10 +51,10 @@ SKILLS = [(ROOT / "examples" / "giant-circle" / "giant.toml", 1.0),
 
 CHILD = """
 import json, os, sys, tempfile, time
-import ocframe._ipopt as I
-import ocframe._solve as S
+import ocframe.solver.ipopt as I
+import ocframe.solver.driver as S
 from ocframe import build, solve
-from ocframe._ipopt import solve_built
+from ocframe.solver.ipopt import solve_built
 over = json.loads(sys.argv[2])
 logs = []
 if os.environ.get("OCFRAME_BENCH_TIMING"):  # Ipopt's own timing statistics, one log file per solve
@@ -67,7 +67,7 @@ if os.environ.get("OCFRAME_BENCH_TIMING"):  # Ipopt's own timing statistics, one
 oracle = {}
 if os.environ.get("OCFRAME_BENCH_ORACLE"):  # keep the knots-mode start and the last round's points
     import copy
-    knots_start, refine = S._knots_start, S.refine_dense
+    knots_start, refine = S.knots_start, S.refine_dense
     def kept_start(problem, guess, progress):
         oracle["problem"] = copy.deepcopy(problem)
         oracle["guess"], oracle["start"] = out = knots_start(problem, guess, progress)
@@ -76,12 +76,12 @@ if os.environ.get("OCFRAME_BENCH_ORACLE"):  # keep the knots-mode start and the 
         out = refine(problem, *a, **k)
         oracle["hold"], oracle["times"] = copy.deepcopy(problem.hold), list(problem.parameterization.options.get("extra_times", []))
         return out
-    S._knots_start, S.refine_dense = kept_start, kept_refine
+    S.knots_start, S.refine_dense = kept_start, kept_refine
 t0 = time.perf_counter()
 sol = solve(sys.argv[1], overrides=over)
 total = time.perf_counter() - t0
 if oracle.get("start") is not None:  # one dense solve, cold from the same start, with the last round's points
-    S._knots_start, S.refine_dense = knots_start, refine
+    S.knots_start, S.refine_dense = knots_start, refine
     problem = oracle["problem"]
     problem.hold = oracle["hold"]
     problem.parameterization.options["extra_times"] = oracle["times"]

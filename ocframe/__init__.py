@@ -7,17 +7,17 @@ Data flows one way: model (SymPy tree) -> problem (declarative) -> parameterizat
     model = ocframe.load_model("examples/handstand/gymnast.toml")
     sol = ocframe.solve("examples/handstand/free.toml", overrides={"alpha": 0.01})
 """
-from ._errors import OcframeError, PluginError
-from ._model import Model, load_model
-from ._nlp import OcframeNLP
-from ._problem import Problem, load_problem
-from ._registry import available as available_plugins
-from ._registry import load as load_plugin
-from ._build import build
-from ._solution import Solution
-from ._solve import solve
-from .protocols import (Auxiliary, Context, Contribution, Integral, Option, Plugin,
-                        PointwiseConstraint)
+from ocframe.core.errors import OcframeError, PluginError
+from ocframe.core.protocols import Auxiliary, Context, Contribution, Integral, Option, Plugin, PointwiseConstraint
+from ocframe.core.registry import available as available_plugins
+from ocframe.core.registry import load as load_plugin
+from ocframe.model.model import Model, load_model
+from ocframe.problem.files import load_problem
+from ocframe.problem.problem import Problem
+from ocframe.results.solution import Solution
+from ocframe.solver.driver import solve
+from ocframe.solver.nlp import OcframeNLP
+from ocframe.transcription.build import build
 
 __all__ = [
     "OcframeError", "PluginError",

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from ocframe._model import load_model
-from ocframe._problem import load_problem
-from ocframe import solve
 from conftest import phase
+
+from ocframe import solve
+from ocframe.model.model import load_model
+from ocframe.problem.files import load_problem
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "back-tuck"
 OVER = {"N_push": 6, "N_toes": 3, "N_flight": 30, "N_landing": 5}

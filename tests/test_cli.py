@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import ocframe
-from ocframe._cli import build_parser, main
+from ocframe.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,7 +68,7 @@ def test_version(capsys):
 
 
 def test_help_is_plain_words():
-    r = subprocess.run([sys.executable, "-m", "ocframe._cli", "--help"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "ocframe.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0
     assert "``" not in r.stdout and ":mod:" not in r.stdout and ":class:" not in r.stdout
     for cmd, sub in _subparsers(build_parser()).items():
@@ -83,7 +83,7 @@ def test_bad_input_is_one_line_and_status_2(capsys, tmp_path):
 
 
 def test_help_examples_parse_and_name_real_files():
-    from ocframe._cli import EPILOG
+    from ocframe.cli import EPILOG
 
     p = build_parser()
     lines = [ln.strip() for ln in EPILOG.splitlines() if ln.strip().startswith("ocframe ")]

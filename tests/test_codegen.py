@@ -1,4 +1,4 @@
-"""ocframe._codegen: values, exact derivatives against finite differences, broadcasting, cache."""
+"""ocframe.codegen.family: values, exact derivatives against finite differences, broadcasting, cache."""
 import os
 from dataclasses import fields
 
@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ocframe import _codegen
-from ocframe._codegen import compile_family, family_key
-from ocframe._errors import OcframeError
+import ocframe.codegen.family as _codegen
+from ocframe.codegen.family import compile_family, family_key
+from ocframe.core.errors import OcframeError
 
 x, y, w = sp.symbols("x y w")
 a = sp.Symbol("a")

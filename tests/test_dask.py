@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
-from ocframe._cli import main
-from ocframe._sweep import run_sweep
+
+from ocframe.cli import main
+from ocframe.sweep.runner import run_sweep
 
 DATA = Path(__file__).resolve().parent / "data"
 FREE = ROOT / "examples" / "handstand" / "free.toml"
@@ -72,7 +72,7 @@ def _optima(out, point="alpha=0.01"):
 def cluster():
     """A LocalCluster of 2 single-threaded worker processes, built as `--scheduler local` builds
     it, where a start may lose 2 workers before it is recorded as failed."""
-    from ocframe._executors import local_cluster
+    from ocframe.sweep.executors import local_cluster
 
     c = local_cluster(2, tries=2)
     yield c
@@ -206,7 +206,7 @@ def test_killed_client_resumes_without_solving_again(tmp_path):
     again solves only the starts that had not come back."""
     sweep = _handstand_sweep(tmp_path, count=4)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "ocframe._cli", "sweep", str(sweep), "--out", str(out), "--scheduler", "local",
+    cmd = [sys.executable, "-m", "ocframe.cli", "sweep", str(sweep), "--out", str(out), "--scheduler", "local",
            "--workers", "2"]
     first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -277,12 +277,12 @@ PROBLEMS = [p for p in sorted((ROOT / "examples").glob("*/*.toml"))
 def test_problem_travels_as_text(problem, tmp_path):
     """Every example problem file, merged with what it extends, comes back from the bundle's text
     as the same problem, loaded from a directory that holds nothing else."""
-    from ocframe._executors import _unpack, problem_bundle
-    from ocframe._problem import _read, load_problem
+    from ocframe.problem.files import load_problem, read_merged
+    from ocframe.sweep.executors import _unpack, problem_bundle
 
     bundle = problem_bundle(problem, {})
     path = _unpack(bundle, tmp_path / "w")
-    merged = _read(problem.resolve(), (problem.resolve(),))
+    merged = read_merged(problem.resolve(), (problem.resolve(),))
     text = bundle["toml"]
     for name, data in bundle["files"].items():  # a file a plugin option names travels as bytes
         original = next(f for f in problem.parent.iterdir() if f.is_file() and f.name == name.split("-", 1)[1])
@@ -323,7 +323,7 @@ def _nan_eq(a, b):
 
 def test_guess_from_travels_with_the_task(tmp_path, handstand_pool):
     """A problem whose [guess] starts from a saved solution: the worker gets its files, not its path."""
-    from ocframe._executors import problem_bundle, run_start
+    from ocframe.sweep.executors import problem_bundle, run_start
 
     prob = _write(tmp_path / "from.toml", f'extends = "{FREE}"\n[guess]\nfrom = "{handstand_pool / "alpha=0.01"}"\n')
     bundle = problem_bundle(prob, {"N": 3, "alpha": 0.01, "mode": "knots"})
@@ -342,7 +342,7 @@ def test_guess_from_travels_with_the_task(tmp_path, handstand_pool):
 
 # ------------------------------------------------------------------------------------ optima
 def test_distance_and_grouping():
-    from ocframe.optima import Tolerances, distance, group, same_J
+    from ocframe.analysis.optima import Tolerances, distance, group, same_J
 
     a = np.zeros((101, 3))
     b = a.copy()
@@ -366,7 +366,7 @@ def test_distance_and_grouping():
         def __init__(self, m):
             self.m = m
 
-    import ocframe.optima as optima
+    import ocframe.analysis.optima as optima
 
     real = optima.motion
     optima.motion = lambda sol: sol.m
@@ -384,9 +384,9 @@ def test_distance_and_grouping():
 def test_optima_in_report_table_and_plot(handstand_pool):
     from PIL import Image
 
-    from ocframe._plots import plot_solution
     from ocframe import Solution
-    from ocframe.optima import Tolerances, distance, motion, same_J
+    from ocframe.analysis.optima import Tolerances, distance, motion, same_J
+    from ocframe.reports.plots import plot_solution
 
     info = json.loads((handstand_pool / "alpha=0.01" / "solution.json").read_text())["sweep"]
     groups, starts = info["optima"], info["starts"]

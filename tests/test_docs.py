@@ -10,9 +10,9 @@ writes. Python snippets are run when they do not solve; a snippet that solves is
 """
 import argparse
 import ast
-import importlib.util
 import builtins
 import contextlib
+import importlib.util
 import io
 import re
 import shlex
@@ -21,8 +21,9 @@ from pathlib import Path
 import pytest
 
 import ocframe
-from ocframe._cli import DEFAULT_PROBLEM, build_parser, main
-from ocframe._problem import load_problem, parse_overrides
+from ocframe.cli import DEFAULT_PROBLEM, build_parser, main
+from ocframe.problem.files import load_problem
+from ocframe.problem.problem import parse_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
@@ -138,7 +139,7 @@ def test_command(item):
         assert path.is_file(), f"{page.name}: `{text}`: no file {path}"
         load_problem(path, parse_overrides(args.set))  # an unknown --set name raises here
     elif args.cmd == "sweep":
-        from ocframe._sweep import load_sweep
+        from ocframe.sweep.runner import load_sweep
 
         path = ROOT / args.sweep
         assert path.is_file(), f"{page.name}: `{text}`: no file {path}"
@@ -206,8 +207,8 @@ def test_python_snippet(item, monkeypatch):
         try:
             exec(code, namespace)
         except NameError:
-            # a signature, not a program: from ocframe.protocols, with the reader's names open
-            exec(compile("from ocframe.protocols import *\n" + body, page.name, "exec"),
+            # a signature, not a program: from ocframe.core.protocols, with the reader's names open
+            exec(compile("from ocframe.core.protocols import *\n" + body, page.name, "exec"),
                  {"__builtins__": __builtins__}, _Placeholders())
         return
     for call in solves:

@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
-
-from ocframe._model import model_from_dict
 from test_codegen import assert_derivatives
+
+from ocframe.model.model import model_from_dict
 
 G = 9.81
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import collocation_times, phase
 
 from ocframe import load_model, load_problem, solve
-from conftest import collocation_times, phase
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "flyaway"
 SMALL = {"N_swing": 16, "N_flight": 12, "N_landing": 6, "mode": "knots"}

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ocframe._problem import load_problem
 from ocframe import build, solve
-from ocframe.transcription import Transcription, held_points
+from ocframe.problem.files import load_problem
+from ocframe.transcription.assembly import Transcription, held_points
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -78,7 +78,7 @@ def test_torques_only_the_dynamics_read_are_dropped_and_set_by_inverse_dynamics(
     assert not np.isin(dropped, tr.sets["quadrature"]).any()
     assert len(tr.model.dynamics) == len(tr.sets["dynamics"]) - len(dropped)
     assert all(tr.model.tau[int(p_), 0].fixed for p_ in dropped)
-    from ocframe._ipopt import solve_built
+    from ocframe.solver.ipopt import solve_built
 
     assert solve_built(b).success
     u = np.array([tr.model.tau[int(i), 0].value for i in dropped])
@@ -95,7 +95,7 @@ class _FakeRound:
 
         self._violation_rows = (t, rel)
         self._family_rows = {"c3_joint_range.q": (rel[:, None], slack[:, None])}
-        self._violating_times = Solution._violating_times.__get__(self)
+        self.violating_times = Solution.violating_times.__get__(self)
         self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, 0, "ok"
         self.violations = {"c3_joint_range.q": {"relative": float(rel.max())}}
         self.iterations, self.wall_time_s, self.cpu_time_s, self.eval_time_s, self.extra = 10, 0.0, 0.0, 0.0, {}
@@ -108,7 +108,7 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
     held (rows it satisfies, zero multipliers): refinement ends there instead of solving again. A
     violation left at one of the constraint points already added (on a subinterval where the family
     is not held yet) is no such grid: refinement holds it there and solves again."""
-    import ocframe._refine as R
+    import ocframe.solver.refine as R
 
     p = load_problem(DATA / "state_constrained.toml", {"scheme": "spline-c3"})
     p.parameterization.options["mode"] = "dense"

@@ -1,11 +1,11 @@
-"""ocframe._model: loading and validation of model files, the handstand tree, hashing, summary."""
+"""ocframe.model.model: loading and validation of model files, the handstand tree, hashing, summary."""
 import math
 
 import numpy as np
 import pytest
 
-from ocframe._errors import OcframeError
-from ocframe._model import load_model, model_from_dict
+from ocframe.core.errors import OcframeError
+from ocframe.model.model import load_model, model_from_dict
 
 
 def base():

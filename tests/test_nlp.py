@@ -17,9 +17,10 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from ocframe._nlp import OcframeNLP
-from ocframe._problem import PluginSpec, load_problem
 from ocframe import build, solve
+from ocframe.problem.files import load_problem
+from ocframe.problem.problem import PluginSpec
+from ocframe.solver.nlp import OcframeNLP
 
 DATA = Path(__file__).resolve().parent / "data"
 ROOT = Path(__file__).resolve().parents[1]

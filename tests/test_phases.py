@@ -1,4 +1,4 @@
-"""Multi-phase problems (ocframe.phases): cutting a problem into phases changes nothing, an impact
+"""Multi-phase problems (ocframe.solver.phases): cutting a problem into phases changes nothing, an impact
 obeys the impulse-momentum balance, results save and load per phase, bad input is refused."""
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ocframe import OcframeError, Solution, load_model, solve
-from ocframe._problem import load_problem
+from ocframe.problem.files import load_problem
 
 DATA = Path(__file__).resolve().parent / "data"
 DI = DATA / "double_integrator_phases.toml"
@@ -143,8 +143,8 @@ def test_continuation_from_a_saved_multi_phase_solution(rod, tmp_path):
 
 
 def test_sweep_and_check_on_a_multi_phase_problem(tmp_path, capsys):
-    from ocframe._checks import run_checks
-    from ocframe._sweep import run_sweep
+    from ocframe.analysis.checks import run_checks
+    from ocframe.sweep.runner import run_sweep
 
     sweep = tmp_path / "cut.toml"
     sweep.write_text(f'problem = "{DI}"\nname = "cut"\n[grid]\nt1 = [0.3, 0.6]\n'
@@ -267,7 +267,7 @@ def test_physics_report_checks_contact_forces_against_their_cone(a, b, f):
     """Synthetic forces with a known minimum: F_y = a + b sin(2 pi t) at two points, F_x = 40 N at
     one of them. The report's smallest normal force is a - b (at t = 3/4), its friction margin
     min(2 f F_y) - 40, and ``ok`` says whether both are >= 0 (to 1e-6 of the weight)."""
-    from ocframe.physics import physics_report
+    from ocframe.model.physics import physics_report
 
     model = load_model(DATA / "free_pendulum.toml")
     t = np.linspace(0.0, 1.0, 201)
@@ -289,7 +289,7 @@ def test_physics_report_checks_contact_forces_against_their_cone(a, b, f):
 def test_check_reports_the_stance_cone_per_phase(rod, tmp_path):
     """ocframe check on the saved rod: its stance forces push and stay in the cone (f = 1); the
     fall has no contact to report."""
-    from ocframe._checks import run_checks
+    from ocframe.analysis.checks import run_checks
 
     out = rod.save(tmp_path / "rod")
     run_checks(out)
@@ -327,7 +327,7 @@ def test_a_sweep_names_each_phases_own_model(tmp_path):
     and the saved solution.json names, per phase, the model file the client has."""
     import shutil
 
-    from ocframe._sweep import run_sweep
+    from ocframe.sweep.runner import run_sweep
 
     shutil.copy(DATA / "rotor.toml", tmp_path / "rotor.toml")
     shutil.copy(DATA / "rotor.toml", tmp_path / "rotor-second.toml")

@@ -3,7 +3,6 @@ import json
 import shutil
 
 import pytest
-
 from conftest import HANDSTAND_MODEL, ROOT
 
 PNG_MIN_BYTES = 10_000
@@ -28,7 +27,7 @@ def saved(tmp_path_factory):
 def test_plot_solution_writes_all_figures(saved):
     from PIL import Image
 
-    from ocframe._plots import plot_solution
+    from ocframe.reports.plots import plot_solution
 
     paths = plot_solution(saved)
     names = sorted(p.name for p in paths)
@@ -47,8 +46,8 @@ def test_figure_workers_draw_the_same_figures(saved, tmp_path):
     """`ocframe solve` draws its figures in two worker processes, each a share of them: the shares
     cover every figure, and together they write what plot_solution writes by itself, byte for byte
     for the PNGs (the same code on the same data)."""
-    from ocframe._cli import FIGURE_SHARES, _draw_figures, _figure_workers
-    from ocframe._plots import FIGURES, plot_solution
+    from ocframe.cli import FIGURE_SHARES, _draw_figures, _figure_workers
+    from ocframe.reports.plots import FIGURES, plot_solution
 
     assert sorted(sum(FIGURE_SHARES, ())) == sorted(FIGURES)
     d = tmp_path / "workers"
@@ -69,7 +68,7 @@ def test_figure_workers_draw_the_same_figures(saved, tmp_path):
 
 
 def test_plot_solution_rejects_an_unknown_figure(saved):
-    from ocframe._plots import plot_solution
+    from ocframe.reports.plots import plot_solution
 
     with pytest.raises(ValueError, match="unknown figures.*torque"):
         plot_solution(saved, figures=("torque",))
@@ -78,7 +77,7 @@ def test_plot_solution_rejects_an_unknown_figure(saved):
 def test_no_pyplot_figures_leak(saved):
     import matplotlib.pyplot as plt
 
-    from ocframe._plots import plot_solution
+    from ocframe.reports.plots import plot_solution
 
     before = len(plt.get_fignums())
     plot_solution(saved, gif=False)
@@ -86,7 +85,7 @@ def test_no_pyplot_figures_leak(saved):
 
 
 def test_degrades_without_model_and_bounds(saved, tmp_path):
-    from ocframe._plots import plot_solution
+    from ocframe.reports.plots import plot_solution
 
     d = tmp_path / "bare"
     shutil.copytree(saved, d)
@@ -102,7 +101,7 @@ def test_degrades_without_model_and_bounds(saved, tmp_path):
 
 
 def test_plot_comparison(saved, tmp_path):
-    from ocframe._plots import plot_comparison
+    from ocframe.reports.plots import plot_comparison
 
     other = tmp_path / "other"
     shutil.copytree(saved, other)

@@ -22,9 +22,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ocframe import OcframeError, PluginError, _registry
-from ocframe import solve
-from ocframe.protocols import REQUIRED, Option, Plugin, check_options
+import ocframe.core.registry as _registry
+from ocframe import OcframeError, PluginError, solve
+from ocframe.core.protocols import REQUIRED, Option, Plugin, check_options
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -136,7 +136,7 @@ def test_tutorial_plugin_is_discovered(minjerk_installed):
     plugin = _registry.load("costs", "min-jerk")
     assert plugin.name == "min-jerk" and set(plugin.options) == {"weights"}
     # ... and by a fresh interpreter, the way `ocframe plugins` runs
-    res = subprocess.run([sys.executable, "-m", "ocframe._cli", "plugins"], capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-m", "ocframe.cli", "plugins"], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
     assert "min-jerk" in res.stdout and f"ocframe_minjerk:plugin [{DIST}]" in res.stdout
@@ -211,7 +211,7 @@ def test_one_distribution_seen_twice_is_one_provider(monkeypatch):
 def fake_module(tmp_path, monkeypatch):
     """A module ``fake_ocframe_plugins`` on sys.path with a plugin lacking ``build``."""
     (tmp_path / "fake_ocframe_plugins.py").write_text(textwrap.dedent("""
-        from ocframe.protocols import Plugin
+        from ocframe.core.protocols import Plugin
         no_build = Plugin("no-build", "a cost that forgot build", {})
         class NoOptions:
             name, description = "no-options", "an object, not a Plugin"

@@ -1,10 +1,17 @@
-"""Property tests of the dead-zone maximizer of the appendix (ocframe.pmp)."""
+"""Property tests of the dead-zone maximizer of the appendix (ocframe.analysis.pmp)."""
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from ocframe import OcframeError
-from ocframe.pmp import dez, dez_interval, elementary_max, optimal_torque, sign_form
+from ocframe.analysis.pmp import (
+    dez,
+    dez_interval,
+    elementary_max,
+    optimal_torque,
+    sign_form,
+)
 
 SETTINGS = settings(max_examples=200, deadline=None)
 

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe import _registry
-from ocframe._checks import run_checks
+import ocframe.core.registry as _registry
 from ocframe import Solution, solve
-from ocframe.pmp import elementary_max
-from ocframe.protocols import check_options
+from ocframe.analysis.checks import run_checks
+from ocframe.analysis.pmp import elementary_max
+from ocframe.core.protocols import check_options
 
 DATA = Path(__file__).resolve().parent / "data"
 PROBLEM = DATA / "bang_rotor.toml"
@@ -47,7 +47,7 @@ def bang():
     # The bounds held at the collocation points only (dense mode, not refined): refined, they hold
     # along the elements' quadratic interpolant of tau too, which cannot jump, and each switch
     # becomes a short interior arc (measured: 0.031 s, about one element) that the checker counts.
-    from ocframe._problem import load_problem
+    from ocframe.problem.files import load_problem
 
     p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
     p.solver["refine"] = 0
@@ -183,6 +183,6 @@ def test_ocframe_check_writes_checks_json(bang, tmp_path, capsys):
     assert set(r["joints"]["x"]) >= {"fractions", "bang_off_bang_fraction", "switches", "arcs", "pmp_agreement"}
     # and through the command line
     (d / "checks.json").unlink()
-    p = subprocess.run([sys.executable, "-m", "ocframe._cli", "check", str(d)], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "ocframe.cli", "check", str(d)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert (d / "checks.json").exists()

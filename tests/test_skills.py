@@ -16,9 +16,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ocframe import OcframeError, load_model
-from ocframe._problem import load_problem
-from ocframe import solve
+from ocframe import OcframeError, load_model, solve
+from ocframe.problem.files import load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
@@ -73,8 +72,8 @@ class _Mapped:
 def _at_guess(problem, guess):
     """(J, largest row violation, largest bound violation) of the problem's NLP at the point that
     building it from ``guess`` lays out (the torques and contact forces from the motion)."""
-    from ocframe._nlp import OcframeNLP
     from ocframe import build
+    from ocframe.solver.nlp import OcframeNLP
 
     nlp = OcframeNLP(build(problem, guess).transcription.model)
     x = nlp.init_primals()
@@ -239,7 +238,7 @@ def test_check_recomputes_the_physics_from_the_saved_files(tmp_path):
     import io
     import json
 
-    from ocframe._checks import run_checks
+    from ocframe.analysis.checks import run_checks
 
     sol = solve(DATA / "passive_swing.toml")
     sol.save(tmp_path)

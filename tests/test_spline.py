@@ -1,13 +1,14 @@
-"""Property tests of the C³ quartic spline (paper section 4.1, ocframe.spline)."""
+"""Property tests of the C³ quartic spline (paper section 4.1, ocframe.transcription.spline)."""
 from math import factorial
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ocframe import OcframeError
-from ocframe.spline import (
+from ocframe.transcription.spline import (
     basis,
     coefficient_map,
     fit,

@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe._errors import OcframeError
-from ocframe._problem import load_problem
 from ocframe import Solution
-from ocframe._sweep import load_sweep, perturbed_guess, run_sweep, sweep_points
+from ocframe.core.errors import OcframeError
+from ocframe.problem.files import load_problem
+from ocframe.sweep.runner import load_sweep, run_sweep, sweep_points
+from ocframe.sweep.starts import perturbed_guess
 
 DATA = Path(__file__).resolve().parent / "data"
 DOUBLE_INTEGRATOR = DATA / "double_integrator.toml"

@@ -2,8 +2,8 @@
 known movement from a noisy record, and its refusals of bad records."""
 import importlib.util
 import io
-import re
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ import sympy as sp
 
 import ocframe
 from ocframe import OcframeError
-from ocframe.records import hinge_interpolant
+from ocframe.problem.records import hinge_interpolant
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDSTAND = ROOT / "examples" / "handstand"
@@ -155,7 +155,7 @@ def _alpha_module():
 
 
 def _sweep(tmp_path, grid, continuation):
-    from ocframe._sweep import run_sweep
+    from ocframe.sweep.runner import run_sweep
 
     text = (HANDSTAND / "tracking-sweep.toml").read_text()
     text = text.replace('problem = "tracking.toml"', f'problem = "{(HANDSTAND / "tracking.toml").as_posix()}"')

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import ocframe
-from ocframe.records import read_record
+from ocframe.problem.records import read_record
 
 HERE = Path(__file__).resolve().parent
 

@@ -59,7 +59,7 @@ def main(tracked_dir, sweep_dir, out):
     alpha = _load("tracking_alpha")
     rows = alpha.distances(sweep_dir, HERE / "tracking-record.csv")
     alpha.plot(rows, alpha.closest(rows), out / "tracking-alpha.png", rec.NOISE_DEG)
-    from ocframe._plots import plot_solution
+    from ocframe.reports.plots import plot_solution
 
     gif = [f for f in plot_solution(Path(tracked_dir)) if f.name == "stick.gif"][0]
     (out / "tracking-stick.gif").write_bytes(gif.read_bytes())

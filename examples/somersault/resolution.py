@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocframe._model import load_model
 from ocframe import Solution, solve
+from ocframe.model.model import load_model
 
 HERE = Path(__file__).resolve().parent
 

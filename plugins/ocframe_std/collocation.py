@@ -36,9 +36,14 @@ import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
 
-from ocframe.protocols import Option, Plugin
-from ocframe.spline import interval_of
-from ocframe.transcription import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory
+from ocframe.core.protocols import Option, Plugin
+from ocframe.transcription.assembly import (
+    Transcription,
+    add_constraint_family,
+    add_pointwise_variables,
+    guess_trajectory,
+)
+from ocframe.transcription.spline import interval_of
 
 
 def _basis(s):

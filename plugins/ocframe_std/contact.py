@@ -40,7 +40,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.protocols import REQUIRED, Auxiliary, Contribution, Option, Plugin, PointwiseConstraint
+from ocframe.core.protocols import (
+    REQUIRED,
+    Auxiliary,
+    Contribution,
+    Option,
+    Plugin,
+    PointwiseConstraint,
+)
 
 
 def _supports(ctx, opts):

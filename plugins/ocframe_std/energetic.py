@@ -10,7 +10,14 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from ocframe.protocols import Auxiliary, Contribution, Integral, Option, Plugin, PointwiseConstraint
+from ocframe.core.protocols import (
+    Auxiliary,
+    Contribution,
+    Integral,
+    Option,
+    Plugin,
+    PointwiseConstraint,
+)
 
 
 def xi(ctx, opts):

@@ -6,7 +6,7 @@ like any plugin would), so a change to either shows up here.
 from __future__ import annotations
 
 from ocframe import load_plugin
-from ocframe.protocols import Contribution, Option, Plugin
+from ocframe.core.protocols import Contribution, Option, Plugin
 
 
 def build(ctx, opts):

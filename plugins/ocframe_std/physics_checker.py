@@ -1,7 +1,7 @@
 """The ``physics`` checker: equations-of-motion residual, in flight the conservation laws, in
 stance the contact forces against their cones.
 
-Recomputes :func:`ocframe.physics.physics_report` from the saved files (trajectory.csv on its
+Recomputes :func:`ocframe.model.physics.physics_report` from the saved files (trajectory.csv on its
 own grid, the model of ``model_path`` and the contact forces that solution.json lists), so that
 it checks what was saved, not what the solver believed.
 """
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.physics import physics_report
-from ocframe.protocols import Plugin
+from ocframe.core.protocols import Plugin
+from ocframe.model.physics import physics_report
 
 
 def check(solution, options):

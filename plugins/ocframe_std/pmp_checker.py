@@ -30,8 +30,8 @@ import math
 
 import numpy as np
 
-from ocframe.pmp import elementary_max
-from ocframe.protocols import Option, Plugin
+from ocframe.analysis.pmp import elementary_max
+from ocframe.core.protocols import Option, Plugin
 
 CLASSES = ("lower", "off", "upper", "interior")
 
@@ -82,7 +82,7 @@ def _cost_weights(solution, options):
 
 def _weights_from_spec(plugin_name, opts, ctx, solution):
     from ocframe import load_plugin
-    from ocframe.protocols import check_options
+    from ocframe.core.protocols import check_options
 
     if plugin_name not in ("energetic", "sthenic", "mixed"):
         return None
@@ -158,7 +158,7 @@ def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
 
 def maximizer(y, beta, c, a, b):
     """(lo, hi): maximizers of y u - beta |u| - c u^2 / 2 over [a, b] (c >= 0, beta >= 0).
-    c == 0: the dead zone / sign form of formula (18) (``ocframe.pmp.elementary_max``);
+    c == 0: the dead zone / sign form of formula (18) (``ocframe.analysis.pmp.elementary_max``);
     c > 0: the unique saturated soft threshold clip(sign(y) max(|y| - beta, 0) / c, a, b)."""
     y, beta, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (y, beta, c)))
     lo, hi = elementary_max(y, beta, a, b)

@@ -18,9 +18,13 @@ import numpy as np
 import pyomo.environ as pyo
 from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 
-from ocframe import spline as _spline
-from ocframe.transcription import Transcription, add_pointwise_variables, guess_trajectory
-from ocframe.protocols import Option, Plugin
+import ocframe.transcription.spline as _spline
+from ocframe.core.protocols import Option, Plugin
+from ocframe.transcription.assembly import (
+    Transcription,
+    add_pointwise_variables,
+    guess_trajectory,
+)
 
 
 def build(ctx, opts):

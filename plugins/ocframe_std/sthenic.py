@@ -1,7 +1,7 @@
 """Sthenic (effort) cost, the paper's (8): J_s = 1/2 integral of sum_i zeta_i tau_i^2 dt."""
 from __future__ import annotations
 
-from ocframe.protocols import Contribution, Integral, Option, Plugin
+from ocframe.core.protocols import Contribution, Integral, Option, Plugin
 
 
 def weights(ctx, opts):

@@ -23,8 +23,15 @@ import numpy as np
 import sympy as sp
 
 from ocframe import OcframeError, load_plugin
-from ocframe.protocols import REQUIRED, Contribution, Integral, Option, Plugin, check_options
-from ocframe.records import hinge_interpolant, read_record
+from ocframe.core.protocols import (
+    REQUIRED,
+    Contribution,
+    Integral,
+    Option,
+    Plugin,
+    check_options,
+)
+from ocframe.problem.records import hinge_interpolant, read_record
 
 
 def _quantities(ctx, columns, where):

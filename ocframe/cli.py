@@ -1,0 +1,326 @@
+"""The ocframe command line: plugins, model, solve, sweep, plot, check (docs/cli.md)."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ocframe.core.errors import OcframeError
+
+# The main job: the constrained handstand at alpha = 0.01, N = 20 (its file's defaults).
+DEFAULT_PROBLEM = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "constrained.toml"
+
+
+def _progress(stream=sys.stderr):
+    """Ipopt's progress in one line, rewritten in place on a terminal."""
+    tty = stream.isatty()
+    start = time.perf_counter()
+
+    def show(it, obj, inf_pr, inf_du):
+        line = (f"  iter {it:4d}  objective {obj: .6e}  inf_pr {inf_pr:8.2e}  inf_du {inf_du:8.2e}"
+                f"  {time.perf_counter() - start:6.1f} s")
+        if tty:
+            stream.write("\r" + line)
+            stream.flush()
+        elif it % 25 == 0:
+            stream.write(line + "\n")
+
+    def done():
+        if tty:
+            stream.write("\n")
+
+    show.done = done
+    return show
+
+
+def cmd_plugins(args):
+    from ocframe.core.registry import describe
+
+    rows = describe()
+    width = max(len(r[1]) for r in rows) if rows else 10
+    group = None
+    for g, name, provider, desc in rows:
+        if g != group:
+            print(f"{g}:")
+            group = g
+        print(f"  {name:<{width}}  {desc}\n  {'':<{width}}  ({provider})")
+
+
+def cmd_model(args):
+    from ocframe.model.model import load_model
+
+    print(load_model(args.file).summary())
+
+
+def _print_solution(sol, out):
+    print(f"status: {sol.status_msg} (Ipopt code {sol.status}); success: {sol.success}")
+    if sol.status == 1:
+        print("  NOT CONVERGED to the requested tolerance (Ipopt's acceptable level): the numbers below "
+              "are those of its last iterate")
+    elif not sol.success:
+        print("  NOT AN OPTIMUM: the numbers below are those of Ipopt's last iterate")
+    print(f"iterations {sol.iterations}, wall {sol.wall_time_s:.2f} s, CPU {sol.cpu_time_s:.2f} s "
+          f"(evaluations {sol.eval_time_s:.2f} s, "
+          f"build {sol.build_time_s:.2f} s)")
+    if sol.phases:
+        print(f"  {'duration':<16} {sol.duration:.6g} s in {len(sol.phases)} phases")
+        for k, v in sol.costs.items():
+            print(f"  {k:<16} {v:.6g}  (all phases)")
+        for ph in sol.phases:
+            info = ph.extra["phase"]
+            start = "start" if info["transition"] == "start" else f"{info['transition']} transition"
+            print(f"phase {info['name']}: {info['start']:.4g} -> {info['start'] + ph.duration:.4g} s ({start})")
+            if info.get("impulse"):
+                print("  impulse " + ", ".join(f"{k} {v:.4g} N s" for k, v in info["impulse"].items()))
+            _print_body(ph, "  ")
+    else:
+        _print_body(sol, "")
+    mesh = sol.extra.get("mesh_refinement")
+    if mesh:
+        print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
+              f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}")
+    for w in sol.extra.get("warnings", []) or []:
+        print(f"  WARNING: {w}")
+    print(f"written to {out}/")
+
+
+def _print_body(sol, pre):
+    """Duration, costs, violations and physics of one solution (or one phase of it)."""
+    if sol.extra.get("duration_bounds"):
+        lo, hi = sol.extra["duration_bounds"]
+        print(f"{pre}  {'duration':<16} {sol.duration:.6g} s (free in [{lo:g}, {hi:g}])")
+    for k, v in sol.costs.items():
+        print(f"{pre}  {k:<16} {v:.6g}")
+    print(f"{pre}  {'initial KE':<16} {sol.initial_kinetic_energy:.6g} J")
+    for k, v in sol.extra.items():
+        if isinstance(v, (int, float)):
+            print(f"{pre}  {k:<16} {v:.6g}")
+    if sol.violations:
+        from ocframe.solver.reading import describe_violation
+
+        print(f"{pre}  largest violation of each path constraint on the saved grid (50 points per subinterval):")
+        for name, v in sol.violations.items():
+            if "value" in v:
+                print(f"{pre}    {describe_violation(name, v)}")
+            else:
+                print(f"{pre}    {name}: {v.get('relative', 0):.2e} relative")
+    if isinstance(sol.extra.get("physics"), dict):
+        from ocframe.model.physics import summary_lines
+
+        for line in summary_lines(sol.extra["physics"]):
+            print(f"{pre}  {line}")
+
+
+def cmd_solve(args):
+    from ocframe.problem.files import load_problem
+    from ocframe.problem.problem import parse_overrides
+    from ocframe.solver.driver import solve
+
+    path = Path(args.problem) if args.problem else DEFAULT_PROBLEM
+    if not path.exists():
+        raise OcframeError(f"problem file {path} does not exist"
+                           + ("" if args.problem else " (the default needs the source checkout: pip install -e .)"))
+    problem = load_problem(path, parse_overrides(args.set))
+    out = Path(args.out or Path("results") / problem.name)
+    try:  # before the solve: a bad --out must not cost the result
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
+                           "give a directory path that can be created") from None
+    print(f"solving {path} -> {out}/", file=sys.stderr)
+    workers = None if args.no_plots else _figure_workers(getattr(problem, "model_path", None))
+    try:
+        progress = _progress()
+        sol = solve(problem, progress=progress)
+        progress.done()
+        sol.save(out)
+        if not args.no_plots:
+            _draw_figures(out, workers)
+    finally:
+        # Waited for: left running (wait=False), the pool's manager thread can close its wake-up
+        # pipe just as the interpreter's exit hook writes to it (Python 3.11 checks the pipe without
+        # a lock; later versions lock it, CPython gh-125451), and `ocframe solve` ended with
+        # "OSError: [Errno 9] Bad file descriptor" once in three README main commands. The
+        # workers are idle by now: joining them takes milliseconds.
+        if workers is not None:
+            workers.shutdown(wait=True, cancel_futures=True)
+    _print_solution(sol, out)
+    return 0 if sol.success else 1
+
+
+# The figures of `ocframe solve` are drawn by two worker processes started with the solve: on the
+# other core, while Ipopt runs, they import matplotlib and load the model's kinematics, then each
+# draws its share. Measured on the README's main command (2-core AMD EPYC): 0.98-1.0 s of figures
+# after the solve, against 2.65-2.69 s drawn here one after the other, and Ipopt no slower; end to
+# end 1.5-1.8 s less, the workers' warm-up sharing the cores with the first build.
+#: The workers' shares of plot_solution's figures (about equal times on the handstand).
+FIGURE_SHARES = (("torques", "contact", "forces"), ("optima", "stick", "gif"))
+
+
+def _figure_workers(model_path):
+    """The pool of figure workers, warming up; None on a single core, where they would slow the solve."""
+    import os
+
+    if (os.cpu_count() or 1) < 2:  # the count the sweeps and the C builds go by
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # Forked, not spawned: a spawned process runs the caller's main module again, and a script that
+    # calls main() without an `if __name__ == "__main__"` guard would solve once more in each.
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    pool = ProcessPoolExecutor(len(FIGURE_SHARES), mp_context=multiprocessing.get_context(method),
+                               initializer=_warm_figures, initargs=(model_path and str(model_path),))
+    for _ in FIGURE_SHARES:  # the pool starts a process per task submitted: both, now
+        pool.submit(int)
+    return pool
+
+
+def _warm_figures(model_path):
+    import signal
+
+    import numpy as np
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the solve's (it returns what it has)
+    import ocframe.reports.plots as _plots
+    model = _plots._load_model(model_path)
+    if model is not None:
+        _plots.stick_segments(model, np.zeros((1, len(model.joint_names))))
+
+
+def _share(out, figures=None):
+    """plot_solution by way of this module: submitted to the workers by reference, plot_solution
+    itself would have this process import matplotlib, the workers' job."""
+    from ocframe.reports.plots import FIGURES, plot_solution
+
+    return plot_solution(out, figures=figures or FIGURES)
+
+
+def _draw_figures(out, workers):
+    """The saved solution's figures, by the workers (in this process if there are none or they broke)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if workers is not None:
+        try:
+            return [p for f in [workers.submit(_share, out, s) for s in FIGURE_SHARES] for p in f.result()]
+        except BrokenProcessPool:
+            pass
+    return _share(out)
+
+
+def cmd_check(args):
+    from ocframe.analysis.checks import run_checks
+
+    return run_checks(Path(args.dir))
+
+
+def cmd_plot(args):
+    from ocframe.reports.plots import plot_solution
+
+    for f in plot_solution(Path(args.dir), gif=not args.no_gif):
+        print(f)
+
+
+def cmd_sweep(args):
+    from ocframe.sweep.runner import run_sweep
+
+    return run_sweep(Path(args.sweep), Path(args.out) if args.out else None, workers=args.workers,
+                     scheduler=args.scheduler, tries=args.tries, time_limit=args.time_limit,
+                     connect_timeout=args.connect_timeout)
+
+
+DESCRIPTION = """\
+ocframe: optimal control of planar multibody movement, gymnastic skills first.
+
+A model file describes the body (a tree of rigid links), a problem file the movement to find
+(its cost, constraints and duration); ocframe builds the discretized problem and solves it with
+Ipopt. Run 'ocframe solve' with no argument for the reference example, the raising phase of a
+floor handstand."""
+
+EPILOG = """\
+examples:
+  ocframe solve                                     the constrained handstand, alpha = 0.01, N = 20
+  ocframe solve examples/handstand/free.toml --set alpha=0.05 --set N=10 --out results/free
+  ocframe sweep examples/handstand/table2.toml --out results/table2
+  ocframe check results/free
+
+'ocframe COMMAND --help' describes one command."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (docs/cli.md is tested against it)."""
+    from ocframe import __version__
+
+    p = argparse.ArgumentParser(prog="ocframe", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"ocframe {__version__}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND", help="the command to run")
+    s = sub.add_parser("plugins", help="list every installed plugin",
+                       description="List every installed plugin (parameterizations, costs, constraints, "
+                                   "checkers) with its provider and a one-line description.")
+    s.set_defaults(fn=cmd_plugins)
+    s = sub.add_parser("model", help="print a model's tree, masses and equation sizes",
+                       description="Read a model file and print its tree of links, masses and the sizes "
+                                   "of its equations of motion.")
+    s.add_argument("file", help="the model file (TOML), e.g. examples/handstand/gymnast.toml")
+    s.set_defaults(fn=cmd_model)
+    s = sub.add_parser("solve", help="solve a problem file (default: the constrained handstand)",
+                       description="Solve one problem file and save solution.json, trajectory.csv and "
+                                   "figures in the output directory.")
+    s.add_argument("problem", nargs="?", help="the problem file (TOML); without it, the constrained "
+                                              "handstand examples/handstand/constrained.toml")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="change one value of the problem's [parameters], e.g. --set alpha=0.05; repeat "
+                        "for several")
+    s.add_argument("--out", help="output directory (default results/<problem name>)")
+    s.add_argument("--no-plots", action="store_true", help="save the solution without drawing its figures")
+    s.set_defaults(fn=cmd_solve)
+    s = sub.add_parser("sweep", help="solve a grid of parameter values",
+                       description="Solve a problem file at every point of a grid of its [parameters] "
+                                   "(a sweep file, docs/sweeps.md) and tabulate the results, on a local "
+                                   "process pool or a Dask cluster.")
+    s.add_argument("sweep", help="the sweep file (TOML), e.g. examples/handstand/table2.toml")
+    s.add_argument("--out", help="output directory (default results/<sweep name>)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="local processes (the pool, or the LocalCluster of --scheduler local); default: one per core")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the starts on the Dask scheduler at ADDRESS (tcp://host:8786), or 'local' for a "
+                        "LocalCluster on this machine; default: a local process pool")
+    s.add_argument("--tries", type=int, default=3,
+                   help="with --scheduler local: solves of one start on workers that die before it is recorded "
+                        "as failed (a running scheduler keeps its own allowed-failures)")
+    s.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop a start after this long and record it as failed (overrides [starts] time_limit)")
+    s.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long to try reaching --scheduler ADDRESS")
+    s.set_defaults(fn=cmd_sweep)
+    s = sub.add_parser("plot", help="figures of a saved solution",
+                       description="Draw the figures of a saved solution (a directory written by "
+                                   "ocframe solve) and print their paths.")
+    s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
+    s.add_argument("--no-gif", action="store_true", help="skip the animation (the slowest figure)")
+    s.set_defaults(fn=cmd_plot)
+    s = sub.add_parser("check", help="run every checker on a saved solution",
+                       description="Run every installed checker (the physics report, the PMP bang-off-bang "
+                                   "report) on a saved solution.")
+    s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
+    s.set_defaults(fn=cmd_check)
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
+    args = p.parse_args(argv)
+    try:
+        return args.fn(args) or 0
+    except OcframeError as exc:
+        print(f"ocframe: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ocframe: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""Refinement after a solve: dense mode's rounds (the grid times where a path constraint is
+violated become constraint points, and the problem is solved again) and collocation's mesh rounds
+(the elements where the equations of motion are violated between the collocation points are split).
+Each round builds the problem anew and solves it from the previous round's optimum."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import ocframe.core.registry as _registry
+from ocframe.core.errors import OcframeError
+from ocframe.model.physics import residual
+from ocframe.problem.modes import refines
+from ocframe.solver.ipopt import solve_built
+from ocframe.transcription.build import build
+from ocframe.transcription.spline import interval_of
+
+#: Dense-mode refinement rounds when [solver] refine is not given.
+DEFAULT_REFINE = 5
+
+
+#: Dense-mode refinement holds a path constraint between the knots only on the subintervals where
+#: it runs within this fraction of its own excursion of a bound (or beyond): ``[solver] hold_margin``.
+DEFAULT_HOLD_MARGIN = 0.05
+
+
+#: A refinement round starts warm from the previous one when it adds at most this fraction of its points.
+WARM_FRACTION = 0.2
+
+
+#: Ipopt's options for a mesh round, a cold start from the previous mesh's optimum: a small,
+#: monotone barrier. With the adaptive one, a round on the impact rod of tests/test_phases.py
+#: (12 -> 14 elements) started at mu = 1, its oracle raised mu to 300 on the second iteration and
+#: the solve left J = 0.007 for another optimum, J = 3.76, 30 N m off the equations of motion
+#: between the collocation points; with these the same rounds end at J = 0.0074, 0.017 N m.
+MESH_ROUND_IPOPT = {"mu_strategy": "monotone", "mu_init": 1e-4}
+
+
+def refine_dense(problem, built, sol, progress, base_iterations=0):
+    """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
+    by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
+    solve again from the previous solution (at most ``refine`` rounds, 5 unless ``[solver] refine``
+    says otherwise: dense mode means what it says). Needs a parameterization with the "refine"
+    capability (an ``extra_times`` option) in a mode where path points are dense. With a free
+    duration the points are kept as fractions of it, and each round starts from the last optimal
+    duration."""
+    rounds = int(problem.solver.get("refine", DEFAULT_REFINE))
+    tol = float(problem.solver.get("refine_tol", 1e-6))
+    if rounds <= 0 or not refines(problem):
+        sol.__dict__.pop("_point", None)
+        return sol
+    T0 = problem.duration
+    added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
+    history = []
+    margin = hold_margin(problem)
+    for k in range(rounds):
+        times = violated_fractions(sol, added, tol)
+        history.append(refinement_round(k, sol, len(times), history, base_iterations))
+        if problem.hold is not None:
+            history[-1]["held_pieces"] = {f: sum(map(len, v)) for f, v in problem.hold.items()}
+        hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
+        # Held on the whole grid, the optimum stays one when more rows come within the margin of
+        # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point. Measured
+        # (mumps_pivtol = 1e-4 on the constrained handstand): such a round took 21 iterations for nothing.
+        # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
+        if (not times and (hold == problem.hold or not sol.violating_times(tol))) or sol.status not in (0, 1):
+            break
+        problem.hold = hold
+        added = sorted(added + times)
+        lay_out_round(problem, sol, added)
+        # Warm only after a few added points: measured on the four N = 20 handstands, after adding
+        # 1-49 points to 200-380 a warm round took 9-29 iterations against 18-47 cold, after adding
+        # 50-177 it took 45-94 against 19-66 (Ipopt's barrier is near zero, the new rows violated).
+        few = len(times) <= WARM_FRACTION * len(built.transcription.times)
+        built = build(problem, guess=sol)
+        new = solve_built(built, progress=progress, warm=sol if few else None)
+        count_earlier(new, sol)
+        sol = new
+    sol.extra["refinement"] = history
+    sol.__dict__.pop("_point", None)  # the last round's primal-dual point: no further round reads it
+    return sol
+
+
+def hold_margin(problem):
+    """[solver] hold_margin; by default DEFAULT_HOLD_MARGIN for a parameterization with the "hold"
+    capability (spline-c3), else inf (every constraint everywhere). Collocation does not declare it:
+    measured on the somersault flight (N = 20, alpha = 1), held near its bounds only it ended in a
+    worse local optimum (J = 0.6005 against 0.3565 held everywhere)."""
+    plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+    default = DEFAULT_HOLD_MARGIN if "hold" in getattr(plugin, "capabilities", ()) else math.inf
+    margin = problem.solver.get("hold_margin", default)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or margin < 0:
+        raise OcframeError(f"{problem.path.name}: [solver] hold_margin: expected a fraction >= 0 (inf: every "
+                           f"constraint on every subinterval), given {margin!r}")
+    return float(margin)
+
+
+def held_pieces(sol, hold, margin, tol):
+    """Where each row of each path constraint is held between the knots next: ``hold`` (family ->
+    one list of subintervals per row) and every subinterval where ``sol`` violates the row by more
+    than ``tol`` or runs within ``margin`` of its bound on the 50-per-subinterval grid. Rows far
+    from their bounds do not shape the optimum but cost the KKT factorization as much as active
+    ones: measured on the constrained handstand (N = 20, alpha = 0.01), 652 of the 720 (row,
+    subinterval) pairs run farther than 2 % of their excursion from their bounds at the dense
+    optimum; held row by row rather than family by family, 88 (row, subinterval) pairs against
+    306 run within 5 % of their bounds at the knots-mode optimum."""
+    t, per_family = sol._violation_rows[0], sol._family_rows
+    knots = np.asarray(sol.knots, float)
+    piece = interval_of(knots, t)
+    out = {}
+    for key, (viol, slack) in per_family.items():
+        before = (hold or {}).get(key) or [()] * viol.shape[1]
+        out[key] = [sorted(set(map(int, was)) | set(map(int, np.unique(piece[(viol[:, r] > tol) | (slack[:, r] < margin)]))))
+                    for r, was in enumerate(before)]
+    return out
+
+
+def violated_fractions(sol, added, tol):
+    """The grid times where ``sol`` violates a path constraint by more than ``tol`` (relative), as
+    fractions of its duration, less those already ``added``: the next refinement round's points."""
+    return sorted({round(t / sol.duration, 12) for t in sol.violating_times(tol)} - {round(s, 12) for s in added})
+
+
+def refinement_round(k, sol, added_points, history, base_iterations=0):
+    """The record of refinement round k: its largest violation, the points it adds, its own iterations."""
+    return {"round": k, "max_relative_violation": max((v["relative"] for v in sol.violations.values()), default=0.0),
+            "added_points": added_points,
+            "iterations": sol.iterations - base_iterations - sum(h["iterations"] for h in history),
+            "status": sol.status_msg}
+
+
+def lay_out_round(problem, sol, added):
+    """The next round's problem: a free duration laid out at the optimum found (within its bounds:
+    Ipopt may end a hair outside), the constraint points ``added`` (fractions) at that duration;
+    none added, the points stay as they were (a phase that needs none)."""
+    if problem.duration_bounds is not None:
+        problem.duration = float(np.clip(sol.duration, *problem.duration_bounds))
+    if added:
+        problem.parameterization.options["extra_times"] = [s * problem.duration for s in added]
+
+
+def count_earlier(sol, earlier):
+    """A solve continued from ``earlier`` reports the iterations and times of both."""
+    sol.iterations += earlier.iterations
+    sol.wall_time_s += earlier.wall_time_s
+    sol.cpu_time_s += earlier.cpu_time_s
+    sol.eval_time_s += earlier.eval_time_s
+
+
+def refine_mesh(problem, sol, progress):
+    """Mesh refinement on the equations of motion (``[solver] residual_tol``, N m): while the
+    residual between collocation points exceeds the tolerance in some elements, halve those
+    elements and solve again from the previous solution (at most ``mesh_rounds``, default 4).
+    Needs a parameterization with a ``mesh`` option (collocation)."""
+    tol = residual_tol(problem.solver, problem.path.name, [problem])
+    if tol is None:
+        return sol
+    rounds = int(problem.solver.get("mesh_rounds", 4))
+    history = []
+    for k in range(rounds + 1):
+        worst = element_residuals(sol)
+        bad = np.nonzero(worst > tol)[0]
+        history.append({"round": k, "elements": len(worst), "max_residual": float(worst.max()),
+                        "split": len(bad), "status": sol.status_msg})
+        if not len(bad) or sol.status not in (0, 1) or k == rounds:
+            break
+        lay_out_mesh_round(problem, sol, bad)
+        problem.solver = mesh_round_solver(problem.solver)
+        built = build(problem, guess=sol)
+        new = refine_dense(problem, built, solve_built(built, progress=progress), progress)
+        count_earlier(new, sol)
+        sol = new
+    sol.extra["mesh_refinement"] = history
+    return sol
+
+
+def element_residuals(sol):
+    """Largest |equations-of-motion residual| (N m or N) on the saved grid within each element."""
+    traj = sol.trajectory()
+    res, _ = residual(sol._built.ctx.model, traj, list(sol.actuated_names), sol.extra.get("contact_forces", []))
+    worst = np.abs(res).max(axis=1)
+    t, k = np.asarray(traj["t"]), np.asarray(sol.knots)
+    elem = interval_of(k, t)
+    out = np.zeros(len(k) - 1)
+    np.maximum.at(out, elem, worst)
+    return out
+
+
+def residual_tol(solver, name, problems):
+    """``[solver] residual_tol`` (N m) checked, or None; every problem's parameterization must have a
+    mesh to refine."""
+    tol = solver.get("residual_tol")
+    if tol is None:
+        return None
+    where = f"{name}: [solver] residual_tol"
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
+        raise OcframeError(f"{where}: expected a positive residual in N m, given {tol!r}")
+    for problem in problems:
+        plugin = _registry.load("parameterizations", problem.parameterization.plugin)
+        if "mesh" not in getattr(plugin, "options", {}):
+            raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
+                               "use plugin = \"collocation\" or remove residual_tol")
+    return float(tol)
+
+
+def lay_out_mesh_round(problem, sol, bad):
+    """The next mesh round's problem: laid out as a refinement round's (lay_out_round: a free
+    duration at the optimum found, refinement's points kept as fractions of it), and the elements
+    ``bad`` of ``sol`` halved (the mesh as fractions of T; none, the mesh stays)."""
+    added = [t / problem.duration for t in problem.parameterization.options.get("extra_times", [])]
+    lay_out_round(problem, sol, added)
+    if not len(bad):
+        return
+    frac = np.asarray(sol.knots, float) / sol.duration
+    frac = np.sort(np.concatenate([frac, (frac[bad] + frac[bad + 1]) / 2]))
+    frac[0], frac[-1] = 0.0, 1.0
+    problem.parameterization.options["mesh"] = frac.tolist()
+    problem.parameterization.options["N"] = len(frac) - 1
+
+
+def mesh_round_solver(solver):
+    """``[solver]`` for a mesh round: MESH_ROUND_IPOPT under the problem's own Ipopt options."""
+    return {**solver, "ipopt": {**MESH_ROUND_IPOPT, **solver.get("ipopt", {})}}

@@ -1,0 +1,169 @@
+"""``build(problem) -> Built``: the problem's Pyomo model with every plugin's rows in place (see
+ocframe.transcription.assembly for its layout), refused with the fix before building when the model or
+problem asks for what the parameterization cannot do."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyomo.environ as pyo
+
+import ocframe.core.registry as _registry
+from ocframe.core.collector import collector_paused
+from ocframe.core.errors import OcframeError
+from ocframe.core.protocols import Context, check_options
+from ocframe.model.model import load_model
+from ocframe.problem.problem import Problem
+from ocframe.transcription.assembly import (
+    Transcription,
+    add_contribution,
+    add_dynamics,
+    applied_forces,
+    drop_repeated_rows,
+    drop_unread_torques,
+    drop_unused_jerk,
+    rows_as_variable_bounds,
+    set_objective,
+    set_scaling,
+)
+from ocframe.transcription.guess import guess_trajectory
+
+
+@dataclass
+class Built:
+    problem: Problem
+    ctx: Context
+    transcription: Transcription
+    contributions: dict  # block name -> (PluginSpec, Contribution, families)
+    build_time: float
+
+
+def _call(fn, ctx, options, where):
+    """A plugin's build, its errors prefixed with the problem file and table that named it."""
+    try:
+        return fn(ctx, options)
+    except OcframeError as exc:
+        raise OcframeError(f"{where}: {exc}") from None
+
+
+_MODELS: dict = {}  # (path, text) -> Model: its SymPy derivations, made once per process
+
+
+def _model(path):
+    """The model of a file, shared by every build of this process while the file reads the same:
+    a dense solve builds four times, and each fresh Model derived its SymPy equations again."""
+    path = Path(path)
+    try:
+        key = (str(path.resolve()), path.read_bytes())
+    except OSError:
+        return load_model(path)  # its own clear error
+    if key not in _MODELS:
+        _MODELS[key] = load_model(path)
+    return _MODELS[key]
+
+
+@collector_paused()
+def build(problem: Problem, guess=None) -> Built:
+    """The Pyomo model of a problem (see ocframe.transcription.assembly for its layout)."""
+    t0 = time.perf_counter()
+    model = _model(problem.model_path)
+    ctx = Context(model, problem.duration, parameters=problem.parameters,
+                  duration_bounds=problem.duration_bounds)
+    ctx.guess = guess if guess is not None else problem.guess
+    ctx.problem_dir = problem.path.parent
+    _call(lambda c, _: guess_trajectory(c), ctx, None, problem.path.name)  # bad [guess]: before anything
+    spec = problem.parameterization
+    plugin = _registry.load("parameterizations", spec.plugin)
+    caps = getattr(plugin, "capabilities", frozenset())
+    _check_capabilities(problem, model, caps)
+    ctx.plugin = spec.plugin
+    tr = _call(plugin.build, ctx, check_options(plugin, spec.options, spec.where), spec.where)
+    contributions, forces, force_symbols = {}, [], []
+    for k, cspec in enumerate(problem.constraints, start=1):
+        cplug = _registry.load("constraints", cspec.plugin)
+        ctx.plugin = cspec.plugin
+        contrib = _call(cplug.build, ctx, check_options(cplug, cspec.options, cspec.where), cspec.where)
+        if contrib.generalized_force is not None:
+            if "underactuated" not in caps:
+                raise OcframeError(
+                    f"{cspec.where}: [parameterization] {spec.plugin} cannot hold contact forces (it computes "
+                    f"every torque by inverse dynamics); use plugin = \"collocation\" in [parameterization]")
+            forces.append(contrib.generalized_force)
+            force_symbols += [s for aux in contrib.auxiliaries for s in aux.symbols]
+        name = f"c{k}_{cspec.plugin.replace('-', '_')}"
+        fams, _ = add_contribution(ctx, tr, name, contrib, cspec.where, hold=problem.hold)
+        contributions[name] = (cspec, contrib, fams)
+    placed = [(c, fd) for _, contrib, fams in contributions.values() for c, fd in zip(contrib.constraints, fams)]
+    drop_repeated_rows(tr, placed)
+    rows_as_variable_bounds(tr, placed)
+    if forces:
+        add_dynamics(ctx, tr, forces, force_symbols)
+        _start_forces(ctx, tr, contributions)
+    cost_plugin = _registry.load("costs", problem.cost.plugin)
+    ctx.plugin = problem.cost.plugin
+    contrib = _call(cost_plugin.build, ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where),
+                    problem.cost.where)
+    fams, terms = add_contribution(ctx, tr, "cost", contrib, problem.cost.where)
+    contributions["cost"] = (problem.cost, contrib, fams)
+    set_objective(tr, terms)
+    drop_unused_jerk(tr)
+    if not forces:  # after every reader of the torques is in place
+        add_dynamics(ctx, tr, points=drop_unread_torques(ctx, tr))
+    set_scaling(tr, ctx)
+    return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
+
+
+def time_scale(built):
+    """T / T_guess: a free duration's optimum rescales the times of the transcription, which is laid
+    out at the guessed duration (1 when the duration is fixed)."""
+    tr = built.transcription
+    return float(pyo.value(tr.duration_var)) / built.ctx.duration if tr.duration_var is not None else 1.0
+
+
+def _check_capabilities(problem, model, caps):
+    """What a model or problem needs of its parameterization, refused with the fix before building."""
+    name = problem.parameterization.plugin
+    where = f"{problem.path.name}: [parameterization] plugin = {name!r}"
+    if model.underactuated and "underactuated" not in caps:
+        raise OcframeError(
+            f"{where}: the model {Path(problem.model_path).name} has unactuated coordinates "
+            f"({', '.join(model.passive_names)}) whose equations of motion {name} cannot hold between its "
+            f"points (it computes every torque by inverse dynamics); use plugin = \"collocation\"")
+    if problem.duration_bounds is not None and "free-duration" not in caps:
+        raise OcframeError(f"{where}: cannot make the duration free; use plugin = \"collocation\", or give "
+                           "duration as a number of seconds")
+
+
+def _start_forces(ctx, tr, contributions):
+    """Start values of the torques and contact forces: at each point, the least-squares solution
+    of S^T tau + sum J^T F = M q'' + C + G at the guessed motion (what the guess asks of the
+    actuators and the environment together), instead of forces at zero."""
+    import sympy as sp
+
+    model, m = ctx.model, tr.model
+    unknowns, var_of, forces = list(ctx.tau), {}, []
+    for name, (spec, contrib, fams) in contributions.items():
+        if contrib.generalized_force is None:
+            continue
+        forces.append(contrib.generalized_force)
+        block = m.component(name)
+        for aux in contrib.auxiliaries:
+            unknowns += list(aux.symbols)
+            var_of.update({s: (block.component(f"aux_{aux.name}"), k) for k, s in enumerate(aux.symbols)})
+    A = sp.Matrix(applied_forces(ctx, forces)).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
+    fA = sp.lambdify(ctx.q, A, "numpy")
+    pts = np.asarray(tr.sets["dynamics"], int)
+    q, qd, qdd = (np.array([[pyo.value(v[p, j]) for j in range(len(ctx.q))] for p in pts])
+                  for v in (m.q, m.qd, m.qdd))
+    b = model.inverse_dynamics(q, qd, qdd)
+    tau = m.component("tau")
+    for i, p in enumerate(pts):
+        x = np.linalg.lstsq(np.asarray(fA(*q[i]), float), b[i], rcond=None)[0]
+        for a in range(len(ctx.tau)):
+            if tau[p, a].value is not None:  # a start: it may lie beyond a bound (Ipopt pushes it in)
+                tau[p, a].set_value(float(x[a]), skip_validation=True)
+        for k, s in enumerate(unknowns[len(ctx.tau):]):
+            var, c = var_of[s]
+            var[i, c].set_value(float(x[len(ctx.tau) + k]), skip_validation=True)

@@ -44,7 +44,7 @@ from ocframe_std.spline_c3 import _bspline
 from pyomo.contrib.pynumero.interfaces.cyipopt_interface import CyIpoptNLP
 
 from ocframe import build, load_problem
-from ocframe.codegen.family import compile_family
+from ocframe.codegen import compile_family
 from ocframe.results.solution import SAMPLES_PER_INTERVAL
 from ocframe.solver.ipopt import DEFAULT_IPOPT, solve_built
 from ocframe.solver.nlp import OcframeNLP, _Scatter

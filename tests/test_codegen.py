@@ -1,4 +1,4 @@
-"""ocframe.codegen.family: values, exact derivatives against finite differences, broadcasting, cache."""
+"""ocframe.codegen: values, exact derivatives against finite differences, broadcasting, cache."""
 import os
 from dataclasses import fields
 
@@ -9,8 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+import ocframe.codegen.cache as _cache
+import ocframe.codegen.cbuild as _cbuild
 import ocframe.codegen.family as _codegen
-from ocframe.codegen.family import compile_family, family_key
+from ocframe.codegen import compile_family, family_key
 from ocframe.core.errors import OcframeError
 
 x, y, w = sp.symbols("x y w")
@@ -200,8 +202,8 @@ def test_tree_digest_equal_exactly_when_srepr_is():
     @given(_expressions(), _expressions())
     def check(e1, e2):
         same = sp.srepr(e1) == sp.srepr(e2)
-        assert (_codegen._tree_digest([e1]) == _codegen._tree_digest([e2])) == same
-        assert _codegen._tree_digest([e1, e2]) != _codegen._tree_digest([e2, e1]) or same
+        assert (_cache._tree_digest([e1]) == _cache._tree_digest([e2])) == same
+        assert _cache._tree_digest([e1, e2]) != _cache._tree_digest([e2, e1]) or same
 
     check()
 
@@ -245,10 +247,10 @@ def test_background_c_builds_finish_and_load(tmp_path, monkeypatch):
     and gives the NumPy values; a later process finds the libraries and loads them at once."""
     monkeypatch.setenv("OCFRAME_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(_codegen, "_MEMO", {})
-    if _codegen._compiler() is None:
+    if _cbuild._compiler() is None:
         pytest.skip("no C compiler here")
     fams = [compile_family(f"test-bg{k}", [x * y + k, sp.sin(x) * k], [x, y]) for k in range(5)]
-    assert len(_codegen._Build.running) <= (os.cpu_count() or 1)
+    assert len(_cbuild.Build.running) <= (os.cpu_count() or 1)
     z = np.array([[0.3, 0.7], [1.1, -0.4]])
     for k, fam in enumerate(fams):
         got = fam.value(z)
@@ -257,4 +259,4 @@ def test_background_c_builds_finish_and_load(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("*.so"))) == 5 and not list(tmp_path.glob("*.tmp"))
     monkeypatch.setattr(_codegen, "_MEMO", {})
     again = compile_family("test-bg3", [x * y + 3, sp.sin(x) * 3], [x, y])
-    assert not isinstance(again._native, _codegen._Build) and again.compiled() is not None
+    assert not isinstance(again._native, _cbuild.Build) and again.compiled() is not None

@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-import ocframe.codegen.family as _codegen
+from ocframe.codegen import Family, cached_family
 from ocframe.core.errors import OcframeError
 
 # SymPy is imported inside the functions that derive: a warm start (everything cached on disk)
@@ -549,7 +549,7 @@ class Model:
             f"'com', or 'com:<link>', 'proximal:<link>', 'distal:<link>' with a link in {', '.join(self.link_names)}")
 
     # --------------------------------------------------------------------------- numeric layer
-    def family(self, kind: str, *, hessian: bool = True) -> _codegen.Family:
+    def family(self, kind: str, *, hessian: bool = True) -> Family:
         """The compiled family of ``kind`` over z = (q, qd, qdd) (3n inputs), with its derivatives.
 
         kind: 'inverse_dynamics' (n outputs), 'root_wrench' (Fx, Fy, Mz), 'energy' (kinetic,
@@ -579,7 +579,7 @@ class Model:
         # The alias lets a warm start skip SymPy: it changes with the model content and with the
         # code that derives the expressions.
         alias = f"{self.hash}|{kind}|{hessian}|{_derivation_version()}"
-        fam = _codegen.cached_family(
+        fam = cached_family(
             f"{self.name}:{kind}", alias,
             lambda: (build(), self.q + self.qd + self.qdd, (), hessian))
         self._families[key] = fam

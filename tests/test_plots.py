@@ -101,7 +101,7 @@ def test_degrades_without_model_and_bounds(saved, tmp_path):
 
 
 def test_plot_comparison(saved, tmp_path):
-    from ocframe.reports.plots import plot_comparison
+    from ocframe.reports.compare import plot_comparison
 
     other = tmp_path / "other"
     shutil.copytree(saved, other)

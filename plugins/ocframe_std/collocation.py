@@ -1,4 +1,6 @@
-"""Direct collocation, Hermite-Simpson (separated form), with q and q' as first-order states.
+"""Direct collocation, Hermite-Simpson (separated form), with q and q' as first-order states, or
+(``scheme = "radau"``) orthogonal collocation on Legendre-Gauss-Radau points of degree ``degree``,
+ocframe_std/radau.py, which shares the mesh, the interpolated points and the options below.
 
 N elements (equal, or the fractions of ``mesh``) of lengths h_k; the collocation points are the
 element ends (nodes) and midpoints, 2N + 1 of them. There Pyomo holds q, q', q'' and tau as
@@ -44,6 +46,7 @@ from ocframe.transcription.assembly import (
     guess_trajectory,
 )
 from ocframe.transcription.spline import interval_of
+from ocframe_std import radau
 
 
 def _basis(s):
@@ -86,27 +89,16 @@ def _element_rows(n):
     return rows, sym, T, f
 
 
-def build(ctx, opts):
-    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
-    frac = _mesh(ctx, opts)
-    N = len(frac) - 1
-    ends = frac * T
-    h = np.diff(ends)
-    free = ctx.duration_bounds is not None
-    P = 2 * N + 1
-    ctimes = np.empty(P)
-    ctimes[0::2], ctimes[1::2] = ends, (ends[:-1] + ends[1:]) / 2
-    nodes = np.arange(0, P, 2)
-    m = pyo.ConcreteModel(name="collocation")
-    # No jerk with a free duration: its equations would be nonlinear in T as well.
-    add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
-    J = range(n)
-
-    # ---- interpolated points: (time, element) -----------------------------------------------
+def _interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):
+    """The interpolated points of both schemes: the composite Gauss rule's times and weights
+    (``quadrature = "gauss"``, at least ``at_least`` points per sub-interval) and dense mode's
+    extra constraint times (dense_points, extra_times), less those that are points already."""
+    T = ctx.duration
     if opts["quadrature"] == "gauss":
         g = opts["gauss_points"]
         if g < 1:
             raise ctx.error("gauss_points", f"expected a number of points >= 1, given {g}")
+        g = max(g, at_least)
         x, w = np.polynomial.legendre.leggauss(g)
         ms = opts["gauss_intervals"]
         if ms < 1:
@@ -136,6 +128,29 @@ def build(ctx, opts):
             if np.min(np.abs(have - t)) > 1e-9 * T and all(abs(t - u) > 1e-9 * T for u in keep):
                 keep.append(t)
         extra = np.asarray(keep)
+    return tq, wq, extra
+
+
+def build(ctx, opts):
+    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
+    frac = _mesh(ctx, opts)
+    if opts["scheme"] == "radau":
+        return radau.build(ctx, opts, frac, _interpolated_times)
+    N = len(frac) - 1
+    ends = frac * T
+    h = np.diff(ends)
+    free = ctx.duration_bounds is not None
+    P = 2 * N + 1
+    ctimes = np.empty(P)
+    ctimes[0::2], ctimes[1::2] = ends, (ends[:-1] + ends[1:]) / 2
+    nodes = np.arange(0, P, 2)
+    m = pyo.ConcreteModel(name="collocation")
+    # No jerk with a free duration: its equations would be nonlinear in T as well.
+    add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
+    J = range(n)
+
+    # ---- interpolated points: (time, element) -----------------------------------------------
+    tq, wq, extra = _interpolated_times(ctx, opts, ends, h, ctimes)
     vt = np.concatenate([tq, extra])
     elem = interval_of(ends, vt)
     s = (vt - ends[elem]) / h[elem]
@@ -292,16 +307,24 @@ def build(ctx, opts):
 
 plugin = Plugin(
     name="collocation",
-    description="Hermite-Simpson direct collocation: q, q' states, q'' and tau at nodes and midpoints",
+    description="Direct collocation, Hermite-Simpson (q, q' states, q'' and tau at nodes and midpoints) "
+                "or Legendre-Gauss-Radau of degree d",
     options={
         "N": Option(20, "number of elements", kind="int"),
+        "scheme": Option("hermite-simpson", "'hermite-simpson' (element ends and midpoints) or 'radau' "
+                         "(orthogonal collocation: the element start and its d Radau points)", kind="str",
+                         choices=("hermite-simpson", "radau")),
+        "degree": Option(3, "scheme = 'radau': degree d >= 1 of the element's polynomials (d points per "
+                         "element, order 2d - 1 at the element ends)", kind="int"),
         "mode": Option("dense", "where path constraints apply: 'knots' (element ends) or 'dense' (collocation, "
                        "quadrature and dense points, and refinement's extra times)", kind="str",
                        choices=("knots", "dense")),
         "quadrature": Option("gauss", "cost integrals: 'gauss' (Gauss-Legendre points along the element's "
-                             "interpolants) or 'simpson' (Simpson's rule on the collocation points)", kind="str",
+                             "interpolants) or 'simpson' (the scheme's rule on the collocation points: "
+                             "Simpson's, or Radau's)", kind="str",
                              choices=("gauss", "simpson")),
-        "gauss_points": Option(3, "Gauss-Legendre points per sub-interval for quadrature = 'gauss'", kind="int"),
+        "gauss_points": Option(3, "Gauss-Legendre points per sub-interval for quadrature = 'gauss' (radau: "
+                               "at least d + 1)", kind="int"),
         "gauss_intervals": Option(6, "sub-intervals per element of the composite Gauss rule", kind="int"),
         "dense_points": Option(0, "extra equally spaced constraint points per element in 'dense' mode "
                                "(refinement adds the violated ones)", kind="int"),

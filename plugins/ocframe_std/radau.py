@@ -1,0 +1,259 @@
+"""Orthogonal collocation on Legendre-Gauss-Radau points, the ``scheme = "radau"`` of the
+collocation parameterization (``ocframe_std.collocation`` imports it; no entry point of its own).
+
+Each element k of length h_k carries the points s_0 = 0 and the d flipped Radau points
+0 < s_1 < ... < s_d = 1 (the roots of P_{d-1} + P_d on [-1, 1], mirrored so that the element's end
+is one of them: Radau IIA). The end point is shared with the next element, so q and q' are
+continuous; there are N d + 1 points. q and q' are the degree-d Lagrange polynomials through the
+element's d + 1 values, and the collocation equations hold at s_1 ... s_d,
+
+    sum_j D_ij q_j = h q'_i,   sum_j D_ij q'_j = h q''_i        (i = 1 .. d, j = 0 .. d),
+
+D the differentiation matrix of the Lagrange basis. They are those of the Radau IIA Runge-Kutta
+method of d stages on the first-order system (q, q')' = (q', q''): order 2d - 1 at the element
+ends, d + 1 in between (stage order d). q'' and tau (and contact forces) are the degree-d
+polynomials through their values at the element's points, and the equations of motion hold at
+every point (ocframe adds them at the "dynamics" points, all of them; see build for point 0).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyomo.environ as pyo
+import sympy as sp
+from numpy.polynomial import legendre as _leg
+
+from ocframe.transcription.assembly import (
+    Transcription,
+    add_constraint_family,
+    add_pointwise_variables,
+    guess_trajectory,
+)
+from ocframe.transcription.spline import interval_of
+
+
+def nodes(d):
+    """The element fractions of the points: 0 and the d flipped Radau points, the last one 1."""
+    if d < 1:
+        raise ValueError(f"degree {d} < 1")
+    if d == 1:
+        return np.array([0.0, 1.0])
+    x = np.sort(-_leg.legroots(np.r_[np.zeros(d - 1), 1.0, 1.0]))
+    x[-1] = 1.0  # the root at +1 exactly, not to rounding
+    return np.r_[0.0, (x + 1.0) / 2.0]
+
+
+def basis(s_nodes, s, der=0):
+    """(len(s), d + 1): the Lagrange basis on s_nodes at s (der = 1: its derivative in s), in
+    product form (power-series coefficients lose digits from d = 6 on)."""
+    z = np.asarray(s_nodes, float)
+    x = np.asarray(s, float)[:, None]
+    n = len(z)
+    denom = np.array([np.prod([z[j] - z[k] for k in range(n) if k != j]) for j in range(n)])
+    out = np.zeros((x.shape[0], n))
+    for j in range(n):
+        others = [k for k in range(n) if k != j]
+        if der == 0:
+            out[:, j] = np.prod(x - z[others], axis=1)
+        elif der == 1:
+            out[:, j] = sum(np.prod(x - z[[k for k in others if k != m]], axis=1) for m in others)
+        else:
+            raise ValueError("der must be 0 or 1")
+    return out / denom
+
+
+def differentiation_matrix(d):
+    """(d + 1, d + 1): D[i, j] = l_j'(s_i), the slope in s of the basis at every node (row 0, at
+    s = 0, is no collocation equation; the jerk reads it)."""
+    s = nodes(d)
+    return basis(s, s, der=1)
+
+
+def weights(d):
+    """Quadrature on the element's points: the integral over [0, 1] of the Lagrange interpolant
+    through them. For d >= 2 the weight of s = 0 vanishes and the rest are the Radau weights (exact
+    for degree 2d - 2); for d = 1, the trapezoidal rule (exact for degree 1, where the one-point
+    Radau rule is exact for constants only)."""
+    x, w = _leg.leggauss(d + 1)
+    return (w / 2) @ basis(nodes(d), (x + 1) / 2)
+
+
+def _element_rows(n, D):
+    """The 2 d n collocation equations of one element, h = T f (T the duration symbol, f the
+    element's fraction, a parameter): SymPy rows in fresh symbols of its d + 1 points."""
+    d = D.shape[0] - 1
+    names = [f"{v}{k}_{j}" for v in ("q", "v", "a") for k in range(d + 1) for j in range(n)]
+    sym = dict(zip(names, sp.symbols(names)))
+    T, f = sp.symbols("T_duration f_element")
+    rows = []
+    for x, dx in (("q", "v"), ("v", "a")):
+        for i in range(1, d + 1):
+            for j in range(n):
+                rows.append(sum(sp.Float(D[i, k]) * sym[f"{x}{k}_{j}"] for k in range(d + 1))
+                            - T * f * sym[f"{dx}{i}_{j}"])
+    return rows, sym, T, f
+
+
+def build(ctx, opts, frac, interpolated_times):
+    """The Radau transcription on the mesh ``frac`` (element ends as fractions of T);
+    ``interpolated_times(ctx, opts, ends, h, ctimes, g)`` -> (quadrature times, their weights,
+    dense mode's extra constraint times), shared with Hermite-Simpson."""
+    d = opts["degree"]
+    if not isinstance(d, int) or d < 1:
+        raise ctx.error("degree", f"expected a polynomial degree >= 1, given {d}")
+    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
+    N = len(frac) - 1
+    ends = frac * T
+    h = np.diff(ends)
+    free = ctx.duration_bounds is not None
+    c = nodes(d)
+    D = differentiation_matrix(d)
+    P = N * d + 1
+    ctimes = np.r_[(ends[:-1, None] + c[None, :-1] * h[:, None]).ravel(), ends[-1]]
+    knots = np.arange(0, P, d)
+    m = pyo.ConcreteModel(name="collocation")
+    # No jerk with a free duration: the slope of q'' divided by h = T f is not linear in T.
+    add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
+    J = range(n)
+
+    # ---- interpolated points ------------------------------------------------------------------
+    # Gauss-Legendre with at least d + 1 points per sub-interval: exact for a product of two of
+    # the element's degree-d interpolants (tau^2, q' tau), whatever gauss_points says.
+    g = max(opts["gauss_points"], d + 1)
+    tq, wq, extra = interpolated_times(ctx, opts, ends, h, ctimes, g)
+    vt = np.concatenate([tq, extra])
+    elem = interval_of(ends, vt)
+    s = (vt - ends[elem]) / h[elem]
+    lag, slope = basis(c, s), basis(c, s, der=1)
+    V = len(vt)
+    times = np.concatenate([ctimes, vt])
+    weights_all = np.concatenate([np.zeros(P), wq])
+    if opts["quadrature"] == "simpson":  # the scheme's own rule on its points: Radau's weights
+        b = weights(d)
+        for k in range(N):
+            weights_all[k * d:k * d + d + 1] += h[k] * b
+
+    # ---- collocation equations ----------------------------------------------------------------
+    if free:
+        lo, hi = ctx.duration_bounds
+        m.T = pyo.Var(bounds=(lo, hi), initialize=T)
+        rows, sym, Tsym, fsym = _element_rows(n, D)
+        rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
+
+        def element_vars(p):  # p: the element's first point
+            out = {ctx.duration_symbol: m.T}
+            for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
+                for k in range(d + 1):
+                    for j in J:
+                        out[sym[f"{v}{k}_{j}"]] = var[p + k, j]
+            return out
+
+        labels = [f"radau_{x}_{i}_{name}" for x in ("q", "qd") for i in range(1, d + 1) for name in ctx.joint_names]
+        add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
+                              (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, knots[:-1], labels=labels)
+    else:
+        for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
+            def row(_, k, i, j, x=x, dx=dx):
+                return sum(float(D[i, l]) * x[k * d + l, j] for l in range(d + 1)) - float(h[k]) * dx[k * d + i, j] == 0
+
+            m.add_component(f"radau_{name}", pyo.Constraint(range(N), range(1, d + 1), J, rule=row))
+
+        # Jerk: the slope of the element's q'' polynomial (at a shared element end, the mean of the
+        # two elements' slopes: q'' is only continuous there).
+        def jerk(_, p, j):
+            a = m.qdd
+            sides = []
+            k, i = divmod(p, d)
+            if k < N:  # the element starting at or containing p
+                sides.append(sum(float(D[i, l]) * a[k * d + l, j] for l in range(d + 1)) / float(h[k]))
+            if i == 0 and k > 0:  # the end of the element before
+                sides.append(sum(float(D[d, l]) * a[(k - 1) * d + l, j] for l in range(d + 1)) / float(h[k - 1]))
+            return m.qddd[p, j] == sum(sides) / len(sides)
+
+        m.jerk = pyo.Constraint(range(P), J, rule=jerk)
+
+    # ---- values at the interpolated points: linear Expressions along the interpolants ---------
+    def along(var, v, j, coef):
+        p0 = d * int(elem[v])
+        return sum(float(coef[i]) * var[p0 + i, j] for i in range(d + 1) if coef[i] != 0.0)
+
+    expressions = {}
+    if V:
+        # q too is the Lagrange polynomial of its values (linear in them even with a free
+        # duration, unlike Hermite-Simpson's integral of q', which needs h).
+        m.q_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.q, v, j, lag[v]))
+        m.qd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qd, v, j, lag[v]))
+        m.qdd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, lag[v]))
+        m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
+        if not free:
+            m.qddd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, slope[v] / h[elem[v]]))
+        for v in range(V):
+            expressions[P + v] = {
+                "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
+                "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
+                **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
+    between = {P + v: (d * int(elem[v]) + np.arange(d + 1), lag[v]) for v in range(V)}
+
+    allp = np.arange(P + V)
+    by_time = allp[np.argsort(times, kind="stable")]
+    dense = np.concatenate([np.arange(P), np.arange(P + len(tq), P + V)])
+    # The equations of motion hold at every point, point 0 included, although there q'' and tau
+    # enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
+    # they add no condition on the motion (q, q'), so the order of the scheme stays; without them
+    # q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
+    # q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
+    # cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
+    # gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
+    # condition too many on a passive coordinate's row.)
+    sets = {"knots": knots, "quadrature": np.arange(P, P + len(tq)) if len(tq) else np.arange(P),
+            "path": knots if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
+            "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
+
+    q, qd, qdd = guess_trajectory(ctx)(ctimes)
+    tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
+    for p in range(P):
+        for j in J:
+            m.q[p, j].set_value(float(q[p, j]))
+            m.qd[p, j].set_value(float(qd[p, j]))
+            m.qdd[p, j].set_value(float(qdd[p, j]))
+        for a in range(na):
+            m.tau[p, a].set_value(float(tau[p, a]))
+
+    def scale():
+        return float(pyo.value(m.T)) / T if free else 1.0
+
+    def locate(t):
+        sc = scale()
+        e = ends * sc
+        t = np.clip(np.asarray(t, float), 0.0, e[-1])
+        k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, N - 1)
+        return k, (t - e[k]) / (h[k] * sc), h[k] * sc
+
+    def combine(bas, values, k):
+        """Per time, sum_i bas[:, i] * values at the i-th point of its element."""
+        return sum(bas[:, i:i + 1] * values[d * k + i] for i in range(d + 1))
+
+    def interpolate(values, t):
+        """Pointwise values at the points (the "dynamics" set) along the element's degree-d polynomial."""
+        k, s, _ = locate(t)
+        return combine(basis(c, s), np.asarray(values, float), k)
+
+    def sample(t):
+        val = {key: np.array([[pyo.value(var[p, j]) for j in cols] for p in range(P)]).reshape(P, len(cols))
+               for key, var, cols in (("q", m.q, J), ("qd", m.qd, J), ("qdd", m.qdd, J), ("tau", m.tau, range(na)))}
+        k, s, hk = locate(t)
+        lg = basis(c, s)
+        out = {key: combine(lg, val[key], k) for key in ("q", "qd", "qdd", "tau")}
+        out["qddd"] = combine(basis(c, s, der=1), val["qdd"], k) / hk[:, None]
+        return out
+
+    info = {"plugin": "collocation", "scheme": "radau", "degree": d, "N": N, "mode": opts["mode"],
+            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
+            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
+            **({"gauss_points": g, "gauss_intervals": opts["gauss_intervals"]}
+               if opts["quadrature"] == "gauss" else {})}
+    tr = Transcription(m, times, sets, weights_all, sample, ends, info,
+                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
+                       interpolate=interpolate, expressions=expressions, between=between)
+    if free:
+        tr.duration_var = m.T
+    return tr

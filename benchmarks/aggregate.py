@@ -47,7 +47,8 @@ from ocframe import build, load_problem
 from ocframe.codegen import compile_family
 from ocframe.results.solution import SAMPLES_PER_INTERVAL
 from ocframe.solver.ipopt import DEFAULT_IPOPT, solve_built
-from ocframe.solver.nlp import OcframeNLP, _Scatter
+from ocframe.solver.nlp import OcframeNLP
+from ocframe.solver.nlp_inputs import Scatter as _Scatter
 from ocframe.solver.reading import read_solution
 from ocframe.solver.refine import held_pieces
 from ocframe.transcription.pointwise import as_rows, used_inputs
@@ -228,7 +229,7 @@ def main():
     print(f"{args.problem}, alpha = {args.alpha:g}: knots-mode solve {t0['iterations']} it, {t0['algorithm']:.2f} s in "
           f"Ipopt (KKT {t0['kkt']:.2f} s, {1e3 * t0['kkt'] / t0['iterations']:.0f} ms/it), J {start.costs['J']:.5g}")
 
-    b = start._built  # its model holds the knots-mode optimum: the aggregated solve starts there
+    b = start.built  # its model holds the knots-mode optimum: the aggregated solve starts there
     ctx, tr, m = b.ctx, b.transcription, b.transcription.model
     n, N = len(ctx.q), len(tr.knots) - 1
     base = OcframeNLP(m)

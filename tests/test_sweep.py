@@ -12,7 +12,8 @@ import pytest
 from ocframe import Solution
 from ocframe.core.errors import OcframeError
 from ocframe.problem.files import load_problem
-from ocframe.sweep.runner import load_sweep, run_sweep, sweep_points
+from ocframe.sweep.runner import run_sweep
+from ocframe.sweep.spec import load_sweep, sweep_points
 from ocframe.sweep.starts import perturbed_guess
 
 DATA = Path(__file__).resolve().parent / "data"

@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
 
 from ocframe.core.errors import OcframeError
+from ocframe.core.examples import examples_dir, list_examples, main_problem
 
-# The main job: the constrained handstand at alpha = 0.01, N = 20 (its file's defaults).
-DEFAULT_PROBLEM = Path(__file__).resolve().parent.parent / "examples" / "handstand" / "constrained.toml"
 
 
 def _progress(stream=sys.stderr):
@@ -117,10 +117,9 @@ def cmd_solve(args):
     from ocframe.problem.problem import parse_overrides
     from ocframe.solver.driver import solve
 
-    path = Path(args.problem) if args.problem else DEFAULT_PROBLEM
+    path = Path(args.problem) if args.problem else main_problem()
     if not path.exists():
-        raise OcframeError(f"problem file {path} does not exist"
-                           + ("" if args.problem else " (the default needs the source checkout: pip install -e .)"))
+        raise OcframeError(f"problem file {path} does not exist")
     problem = load_problem(path, parse_overrides(args.set))
     out = Path(args.out or Path("results") / problem.name)
     try:  # before the solve: a bad --out must not cost the result
@@ -151,9 +150,7 @@ def cmd_solve(args):
 
 # The figures of `ocframe solve` are drawn by two worker processes started with the solve: on the
 # other core, while Ipopt runs, they import matplotlib and load the model's kinematics, then each
-# draws its share. Measured on the README's main command (2-core AMD EPYC): 0.98-1.0 s of figures
-# after the solve, against 2.65-2.69 s drawn here one after the other, and Ipopt no slower; end to
-# end 1.5-1.8 s less, the workers' warm-up sharing the cores with the first build.
+# draws its share, so that the figures cost little after the solve (docs/benchmarks.md).
 #: The workers' shares of plot_solution's figures (about equal times on the handstand).
 FIGURE_SHARES = (("torques", "contact", "forces"), ("optima", "stick", "gif"))
 
@@ -207,6 +204,21 @@ def _draw_figures(out, workers):
         except BrokenProcessPool:
             pass
     return _share(out)
+
+
+def cmd_examples(args):
+    root = examples_dir()
+    if args.copy:
+        dest = Path(args.copy)
+        if dest.exists() and any(dest.iterdir()):
+            raise OcframeError(f"--copy {dest}: the directory is not empty; give a new or empty directory")
+        shutil.copytree(root, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("__pycache__", "__init__.py"))
+        print(f"copied the examples to {dest}/ (solve one with: ocframe solve {dest}/handstand/free.toml)")
+        return 0
+    print(f"examples in {root}/  (copy them to edit: ocframe examples --copy DIR)")
+    for path in list_examples():
+        print(f"  {path.relative_to(root)}")
+    return 0
 
 
 def cmd_check(args):
@@ -269,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Solve one problem file and save solution.json, trajectory.csv and "
                                    "figures in the output directory.")
     s.add_argument("problem", nargs="?", help="the problem file (TOML); without it, the constrained "
-                                              "handstand examples/handstand/constrained.toml")
+                                              "handstand (handstand/constrained.toml of ocframe examples)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change one value of the problem's [parameters], e.g. --set alpha=0.05; repeat "
                         "for several")
@@ -306,6 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "report) on a saved solution.")
     s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
     s.set_defaults(fn=cmd_check)
+    s = sub.add_parser("examples", help="list the shipped example problems, or copy them",
+                       description="List the example problem files installed with ocframe (the folder "
+                                   "they are in, then one per line), or copy them all to a directory "
+                                   "to edit and solve.")
+    s.add_argument("--copy", metavar="DIR", help="copy every example to DIR (new or empty)")
+    s.set_defaults(fn=cmd_examples)
     return p
 
 

@@ -59,7 +59,7 @@ def test_torque_bounds_active():
     np.testing.assert_allclose(np.abs(tau[hit]), 5.0, atol=TOL)  # active where the multiplier is not 0
     assert sol.objective > 6.0  # the bound costs effort: the unbounded optimum has J = 6
     # held as the bounds of tau, a variable at each point (no rows): the multipliers are z_U - z_L
-    m = sol._built.transcription.model.c3_torque_bounds
+    m = sol.built.transcription.model.c3_torque_bounds
     assert len(m.tau) == 0 and all((v.lb, v.ub) == (-5.0, 5.0) for _, _, v in m.tau._ocframe_family.as_bounds)
 
 
@@ -114,7 +114,7 @@ def test_point_within_at_final_time():
     assert fam["labels"] == ["tip.py"] and fam["t"] == [1.5]
     mult = values(fam)
     tr = sol.trajectory(np.array([1.5]))
-    model = sol._built.ctx.model
+    model = sol.built.ctx.model
     pos, _ = model.point("tip", tr["q"][0], tr["qd"][0])
     assert float(pos[1]) == pytest.approx(0.5, abs=TOL)  # the lower bound of within = [0.5, 1]
     assert abs(mult[0, 0]) > ACTIVE
@@ -174,12 +174,12 @@ def test_a_row_held_twice_is_held_once_by_its_tighter_bounds(scheme):
 
     alone, twice = solve(problem([])), solve(problem([(-20.0, 0.2), (-5.0, 0.5)]))
     assert alone.success and twice.success
-    m = twice._built.transcription.model
+    m = twice.built.transcription.model
     first, looser, third = (m.component(f"c{k}_joint_range").q for k in (3, 4, 5))
     inner = len(first._ocframe_family.points) - 2  # every point but the two ends, where x = 0 is held
     if scheme == "spline-c3":  # x an Expression of the spline's coefficients: rows
         # Held where it was alone (the ends' x = 0 is tighter still).
-        assert len(first) == len(alone._built.transcription.model.c3_joint_range.q) == inner
+        assert len(first) == len(alone.built.transcription.model.c3_joint_range.q) == inner
         # The looser range contains the first one's bounds at every point: left out. The third is
         # tighter below (-5 > -10): both its rows and the first's stay, each bounding one side.
         assert len(looser) == 0 and len(third) == len(first)

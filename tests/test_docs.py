@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 import ocframe
-from ocframe.cli import DEFAULT_PROBLEM, build_parser, main
+from ocframe.cli import build_parser, main
+from ocframe.core.examples import main_problem
 from ocframe.problem.files import load_problem
 from ocframe.problem.problem import parse_overrides
 
@@ -89,7 +90,7 @@ def _outputs(page):
             if args.out:
                 outs.append(Path(args.out))
             elif args.cmd == "solve":
-                outs.append(Path("results") / load_problem(Path(args.problem or DEFAULT_PROBLEM)).name)
+                outs.append(Path("results") / load_problem(Path(args.problem or main_problem())).name)
     return outs
 
 
@@ -135,7 +136,7 @@ def test_command(item):
         code, out, err = _run(argv)
         assert code == 0, err
     elif args.cmd == "solve":
-        path = ROOT / args.problem if args.problem else DEFAULT_PROBLEM
+        path = ROOT / args.problem if args.problem else main_problem()
         assert path.is_file(), f"{page.name}: `{text}`: no file {path}"
         load_problem(path, parse_overrides(args.set))  # an unknown --set name raises here
     elif args.cmd == "sweep":

@@ -93,8 +93,8 @@ class _FakeRound:
     def __init__(self, t, rel, slack):
         from ocframe import Solution
 
-        self._violation_rows = (t, rel)
-        self._family_rows = {"c3_joint_range.q": (rel[:, None], slack[:, None])}
+        self.violation_rows = (t, rel)
+        self.family_rows = {"c3_joint_range.q": (rel[:, None], slack[:, None])}
         self.violating_times = Solution.violating_times.__get__(self)
         self.knots, self.duration, self.status, self.status_msg = np.linspace(0.0, 1.0, 11), 1.0, 0, "ok"
         self.violations = {"c3_joint_range.q": {"relative": float(rel.max())}}
@@ -121,13 +121,21 @@ def test_refinement_stops_once_the_grid_is_held_even_if_more_rows_come_near_thei
         p.parameterization.options["extra_times"] = [0.556]
     p.hold = {"c3_joint_range.q": [[2, 3]]}
 
-    class SimpleBuilt:
-        transcription = type("Tr", (), {"times": np.zeros(100)})()
-
     calls = []
-    monkeypatch.setattr(R, "build", lambda problem, guess=None: calls.append("build") or SimpleBuilt())
-    monkeypatch.setattr(R, "solve_built", lambda built, progress=None, warm=None: calls.append("solve")
-                        or _FakeRound(t, np.zeros_like(t), np.ones_like(t)))
-    out = R.refine_dense(p, SimpleBuilt(), _FakeRound(t, rel, slack), None)
+
+    class OneSolve(R.Stage):  # a single-phase problem whose every round holds its grid
+        name, problems, solver, n_points, warm_rounds = "state_constrained.toml", [p], p.solver, 100, True
+
+        def parts(self, sol):
+            return [sol]
+
+        def solve(self, guess, warm):
+            calls.append("solve")
+            return _FakeRound(t, np.zeros_like(t), np.ones_like(t))
+
+        def continued(self, new, earlier):
+            return new
+
+    out = R.refine_dense(OneSolve(), _FakeRound(t, rel, slack), None)
     assert ("solve" in calls) == resolves
     assert len(out.extra["refinement"]) == (2 if resolves else 1)

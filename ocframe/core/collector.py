@@ -9,9 +9,7 @@ import gc
 def collector_paused():
     """Python's cyclic garbage collector off for the duration (restored as it was). A Pyomo model
     is hundreds of thousands of tracked objects built in one go, and each full collection the
-    growing heap triggers walks all of them: measured on the README's main problem (2-core AMD
-    EPYC), three dense builds took 3.9 s with the collector on and 0.9 s with it off, and solve()
-    outside Ipopt 4.0-4.2 s against 5.3-6.2 s, the same 376 iterations and optimum. Nothing is lost: the garbage
+    growing heap triggers walks all of them (docs/benchmarks.md). Nothing is lost: the garbage
     (earlier rounds' models, whose Pyomo components refer to each other) is collected when the
     collector runs again; the process peaks about 100 MB higher meanwhile."""
     was = gc.isenabled()

@@ -20,12 +20,18 @@ runs it on the saved grid, 50 points per subinterval, and writes it to ``solutio
   (N; below 0 the floor pulls, which a unilateral contact forbids) and the smallest friction
   margin f sum F_y - |sum F_x| (N; below 0 the foot would slide), each with where and when, and
   ``ok``: whether the unilateral and friction conditions hold to 1e-6 of the body weight.
+* ``ringing``: for every held force (a contact force, an auxiliary the parameterization knows at
+  its points), the largest deviation, over those points, of the force from the least-squares
+  quadratic through its two neighbours on each side (``ringing(t, values, weight)``), in N and in
+  body weights, where and when. A force as smooth as the motion deviates by the quadratic's error
+  of O(h^3); one that alternates between neighbouring points by +-a deviates by 8a/3. It needs the
+  values at the points, so a report made from the saved grid alone (no ``points``) has none.
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["physics_report", "residual"]
+__all__ = ["physics_report", "residual", "ringing"]
 
 
 def _forces_of(model, traj, forces):
@@ -90,7 +96,42 @@ def _contacts(model, traj, forces):
     return out
 
 
-def physics_report(model, traj, actuated, forces=()) -> dict:
+def ringing(t, values):
+    """Per point of ``values`` (len(t), k) at the increasing times ``t``: |value - the least-squares
+    quadratic in t through the two points before it and the two after it, evaluated at its time|
+    (zero where a point lacks two neighbours on either side). Exact quadratics give zero."""
+    t = np.asarray(t, float)
+    v = np.asarray(values, float).reshape(len(t), -1)
+    out = np.zeros_like(v)
+    for i in range(2, len(t) - 2):
+        idx = [i - 2, i - 1, i + 1, i + 2]
+        scale = max(t[i + 2] - t[i - 2], 1e-300)
+        x = (t[idx] - t[i]) / scale  # centred and scaled: a well-conditioned 4 x 3 system
+        A = np.stack([np.ones(4), x, x * x], axis=1)
+        coef, *_ = np.linalg.lstsq(A, v[idx], rcond=None)
+        out[i] = np.abs(v[i] - coef[0])
+    return out
+
+
+def _ringing(model, points):
+    """The ``ringing`` entries of the held forces at the points: ``points`` = {"t": [...], label:
+    [...] per force column}, the values at the parameterization's points."""
+    weight = model.total_mass * max(model.gravity, 1e-12)
+    t = np.asarray(points.get("t", []), float)
+    out = []
+    for label, values in points.items():
+        if label == "t" or len(t) < 5:
+            continue
+        dev = ringing(t, np.asarray(values, float))[:, 0]
+        k = int(np.argmax(dev))
+        out.append({"force": label, "max": float(dev[k]), "body_weights": float(dev[k] / weight),
+                    "t": float(t[k]), "unit": "N"})
+    return out
+
+
+def physics_report(model, traj, actuated, forces=(), points=None) -> dict:
+    """The report of a trajectory on its grid; ``points``: the held forces' values at the
+    parameterization's points, {"t": [...], label: [...]}, for their ``ringing``."""
     t = np.asarray(traj["t"], float)
     res, gen = residual(model, traj, actuated, forces)
     i, j = np.unravel_index(np.argmax(np.abs(res)), res.shape) if res.size else (0, 0)
@@ -101,7 +142,7 @@ def physics_report(model, traj, actuated, forces=()) -> dict:
         "t": float(t[i]) if len(t) else 0.0,
         "relative": worst / max(1.0, float(np.abs(gen).max()) if gen.size else 1.0),
         "per_coordinate": {c: float(np.abs(res[:, k]).max()) for k, c in enumerate(model.joint_names)},
-    }, "flight": [], "contacts": _contacts(model, traj, forces)}
+    }, "flight": [], "contacts": _contacts(model, traj, forces), "ringing": _ringing(model, points or {})}
     if not model.floating:
         return report
     _, mag = _forces_of(model, traj, forces)
@@ -144,4 +185,8 @@ def summary_lines(report) -> list[str]:
             m = c["friction_margin"]
             line += f", smallest friction margin {m['min']:.4g} N (f = {c['friction']:g}, t = {m['t']:.4g} s)"
         lines.append(line + ("" if c["ok"] else ": VIOLATED (the floor pulls or the contact slides)"))
+    if report.get("ringing"):
+        r = max(report["ringing"], key=lambda e: e["max"])
+        lines.append(f"ringing: largest {r['max']:.3g} N ({r['body_weights']:.2%} of the body weight), "
+                     f"{r['force']} at t = {r['t']:.4g} s")
     return lines

@@ -22,7 +22,12 @@ class Solution:
     """The result of a solve. Leads with success, status (Ipopt's code) and status_msg (Ipopt's
     message, verbatim). ``trajectory(t)`` gives q, qd, qdd, tau, the root wrench and every column a
     plugin adds, on any time grid (exact from the parameterization while the solve is in memory; a
-    loaded solution interpolates its saved grid)."""
+    loaded solution interpolates its saved grid).
+
+    A Solution fresh from a solve also carries, as plain attributes that are never saved: ``built``
+    (the built problem it was read from), ``sampler`` (t -> the exact trajectory), ``violation_rows``
+    and ``family_rows`` (each path constraint's violation and slack on the grid, what refinement
+    reads) and, in dense mode, ``ipopt_point`` (Ipopt's primal-dual point, a warm start)."""
 
     problem: str
     success: bool
@@ -61,7 +66,7 @@ class Solution:
             self.actuated_names = list(self.joint_names)
 
     def violating_times(self, tol):
-        t, rel = self._violation_rows
+        t, rel = self.violation_rows
         return t[rel > tol].tolist()
 
     def grid(self, per_interval=SAMPLES_PER_INTERVAL):
@@ -78,10 +83,10 @@ class Solution:
             return self._phase_trajectory(t)
         if t is None:
             t = self.grid()
-        sample = getattr(self, "_sample", None)
+        sample = getattr(self, "sampler", None)
         if sample is not None:
             out = sample(t)
-            built = self._built
+            built = self.built
             for name, (spec, contrib, fams) in built.contributions.items():
                 cols = getattr(contrib, "columns", None)
                 if cols is not None:

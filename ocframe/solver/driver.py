@@ -23,13 +23,7 @@ from ocframe.problem.problem import Problem
 from ocframe.results.solution import Solution
 from ocframe.solver.ipopt import solve_built
 from ocframe.solver.phases import solve_phases
-from ocframe.solver.refine import (
-    count_earlier,
-    held_pieces,
-    hold_margin,
-    refine_dense,
-    refine_mesh,
-)
+from ocframe.solver.refine import Stage, count_earlier, held_pieces, hold_margin, refine_dense, refine_mesh
 from ocframe.transcription.build import build
 
 
@@ -54,24 +48,52 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     margin = hold_margin(problem) if start is not None and start.status in (0, 1) else math.inf
     if math.isfinite(margin):
         problem.hold = held_pieces(start, None, margin, float(problem.solver.get("refine_tol", 1e-6)))
-    built = build(problem, guess)
-    sol = solve_built(built, progress=progress)
+    stage = SinglePhase(problem, progress)
+    sol = stage.solve(guess, warm=False)
     if start is None:
-        return refine_mesh(problem, refine_dense(problem, built, sol, progress), progress)
+        return refine_mesh(stage, refine_dense(stage, sol, progress), progress)
     count_earlier(sol, start)
-    sol = refine_dense(problem, built, sol, progress, base_iterations=start.iterations)
+    sol = refine_dense(stage, sol, progress, base_iterations=start.iterations)
     sol.extra["dense_start"] = {"mode": "knots", "status": start.status_msg, "J": start.costs.get("J"),
                                 "iterations": start.iterations, "wall_time_s": start.wall_time_s,
                                 "cpu_time_s": start.cpu_time_s,
                                 "used": start.status in (0, 1)}
-    return refine_mesh(problem, sol, progress)
+    return refine_mesh(stage, sol, progress)
+
+
+class SinglePhase(Stage):
+    """A single-phase problem as the refinement loops see it (ocframe.solver.refine.Stage)."""
+
+    warm_rounds = True
+
+    def __init__(self, problem, progress):
+        self.problems, self.progress, self.name, self.n_points = [problem], progress, problem.path.name, 0
+
+    @property
+    def solver(self):
+        return self.problems[0].solver
+
+    @solver.setter
+    def solver(self, value):
+        self.problems[0].solver = value
+
+    def parts(self, sol):
+        return [sol]
+
+    def solve(self, guess, warm):
+        built = build(self.problems[0], guess)
+        self.n_points = len(built.transcription.times)
+        return solve_built(built, progress=self.progress, warm=guess if warm else None)
+
+    def continued(self, new, earlier):
+        count_earlier(new, earlier)
+        return new
 
 
 def knots_start(problem, guess, progress):
     """Dense mode starts from the knots-mode optimum of the same problem (``[solver] dense_start =
-    "knots"``, the default; ``"guess"`` starts from the problem's guess). Measured on the free
-    handstand, N = 20: from the knots optimum the dense solve reaches J = 1.857 (alpha = 1) and
-    0.187 (alpha = 0.01), from the file's guess 2.783 and 0.267 -- worse local minima. A Solution
+    "knots"``, the default; ``"guess"`` starts from the problem's guess). From the file's guess
+    the dense solve ends in worse local minima (docs/benchmarks.md). A Solution
     passed as ``guess`` (continuation) is used as it is: a neighbouring dense optimum is the
     better start. Returns the guess to use and the knots-mode Solution (None when not used); a
     failed knots solve leaves the guess as it was."""

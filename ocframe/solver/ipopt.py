@@ -15,28 +15,23 @@ from ocframe.solver.reading import Solution, read_solution
 from ocframe.transcription.build import Built
 
 #: Ipopt options ocframe sets unless the problem's [solver.ipopt] says otherwise.
-#: MUMPS ordering AMF: what MUMPS picks itself on knots-mode problems; on dense-mode ones it would
-#: pick QAMD, measured 190 against 125 ms per iteration (free handstand, N = 20, dense).
+#: MUMPS ordering AMF: what MUMPS picks itself on knots-mode problems; the QAMD it would pick on
+#: dense-mode ones makes each iteration slower (docs/benchmarks.md).
 DEFAULT_IPOPT = {"tol": 1e-8, "max_iter": 3000, "print_level": 0, "sb": "yes", "mu_strategy": "adaptive",
                  "mumps_pivot_order": 2}
 
 
 #: ... and with ``hessian = "limited-memory"``. Three L-BFGS pairs instead of Ipopt's 6: every
-#: iteration's low-rank KKT solve gets cheaper (measured on the free handstand, N = 20: 44 ms
-#: against 54 ms per iteration, 104 ms with 20 pairs) and the iteration counts stayed comparable.
+#: iteration's low-rank KKT solve gets cheaper and the iteration counts stay comparable
+#: (docs/benchmarks.md).
 DEFAULT_LIMITED_MEMORY = {"hessian_approximation": "limited-memory", "limited_memory_max_history": 3}
 
 
 #: Ipopt's warm start from the previous round's optimum: its primal-dual point, each variable,
-#: slack and multiplier pushed 1e-4 inside its bounds. The rows a round adds are violated there,
-#: and with everything left at its bound (pushes of 1e-9) Ipopt's barrier started at 1e-11 and a
-#: round that added 24 points spent 35 of its 95 iterations in the restoration phase. Measured on
-#: the README's main problem under five OpenBLAS kernel sets (benchmarks/rounding.py: the same
-#: optima as with 1e-9, J 0.5590-0.5765): 366-493 iterations, median 449, against 409-519, median
-#: 483; on the free handstand at alpha = 0.01 548-601, median 567, against 533-722, median 574.
-#: Warming every round from 1e-4 (the first dense round and those that add many points too) took
-#: fewer still, but ended in worse optima: J = 0.2289 on the free handstand, 0.6104 on the main
-#: problem, under two to four of the five kernel sets.
+#: slack and multiplier pushed 1e-4 inside its bounds: the rows a round adds are violated there,
+#: and with everything left at its bound Ipopt's barrier starts near zero and the round falls into
+#: the restoration phase. Only rounds that add few points start warm: warming every round ended
+#: in worse optima under some BLAS kernels (docs/benchmarks.md).
 WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4, "warm_start_bound_frac": 1e-4,
               "warm_start_slack_bound_push": 1e-4, "warm_start_slack_bound_frac": 1e-4,
               "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-3}
@@ -68,14 +63,14 @@ def solve_built(built: Built, progress=None, warm=None) -> "Solution":
     """Ipopt on a built problem; ``warm``: an earlier Solution of the same problem (a refinement
     round's predecessor) whose primal-dual point starts this one where the two NLPs share
     variables and rows."""
-    start = None if warm is None or getattr(warm, "_point", None) is None else (
-        lambda nlp: _warm_point(built, nlp, warm._point))
+    start = None if warm is None or getattr(warm, "ipopt_point", None) is None else (
+        lambda nlp: _warm_point(built, nlp, warm.ipopt_point))
     nlp, info, wall, history, hessian, interrupted = run_ipopt(built.transcription.model, built.problem, progress,
                                                                start=start)
     sol = read_solution(built, nlp, info, wall, history, hessian, interrupted=interrupted)
     if "x" in info and refines(built.problem):  # what a refinement round may start from
         xk, gk = _nlp_keys(built, nlp)
-        sol._point = (dict(zip(xk, info["x"])), dict(zip(xk, info["mult_x_L"])), dict(zip(xk, info["mult_x_U"])),
+        sol.ipopt_point = (dict(zip(xk, info["x"])), dict(zip(xk, info["mult_x_L"])), dict(zip(xk, info["mult_x_U"])),
                       dict(zip(gk, info["mult_g"])))
     return sol
 

@@ -8,93 +8,65 @@ import copy
 import numpy as np
 import pyomo.environ as pyo
 
-from ocframe.problem.modes import refines
 from ocframe.problem.phases import PhasedProblem
 from ocframe.results.solution import Solution
 from ocframe.solver.ipopt import run_ipopt
 from ocframe.solver.reading import read_solution
-from ocframe.solver.refine import (
-    DEFAULT_REFINE,
-    count_earlier,
-    element_residuals,
-    lay_out_mesh_round,
-    lay_out_round,
-    mesh_round_solver,
-    refinement_round,
-    residual_tol,
-    violated_fractions,
-)
+from ocframe.solver.refine import Stage, count_earlier, refine_dense, refine_mesh, residual_tol
 from ocframe.transcription.link import BuiltPhases, build_phases, phase_guess
 
 
 def solve_phases(pp: PhasedProblem, guess=None, progress=None):
-    """One Ipopt run over all phases; the Solution holds one Solution per phase (``phases``). In
-    dense mode, refinement as for one phase (ocframe.solver.refine.refine_dense): the grid times where a
-    phase's path constraints are violated become constraint points of that phase, and all phases
-    are solved again from the previous solution. With ``[solver] residual_tol`` (N m), mesh
-    refinement as for one phase (ocframe.solver.refine.refine_mesh): the elements of any phase whose
-    equations-of-motion residual on the grid exceeds it are halved, and all phases are solved
-    again (at most ``mesh_rounds``, default 4)."""
+    """One Ipopt run over all phases; the Solution holds one Solution per phase (``phases``). The
+    refinement loops are the single-phase ones (ocframe.solver.refine): in dense mode the grid
+    times where a phase's path constraints are violated become constraint points of that phase;
+    with ``[solver] residual_tol`` (N m) the elements of any phase whose equations-of-motion
+    residual on the grid exceeds it are halved; after each round all phases are solved again."""
     pp = copy.deepcopy(pp)  # refinement writes the phases' extra_times, meshes and durations
     for k, ph in enumerate(pp.phases):  # a free duration starts where the guess has it
         part = phase_guess(guess, k) if guess is not None and not isinstance(guess, dict) else None
         if part is not None and ph.problem.duration_bounds is not None:
             lo, hi = ph.problem.duration_bounds
             ph.problem.duration = float(np.clip(part.duration, lo, hi))
-    tol = residual_tol(pp.solver, pp.path.name, [ph.problem for ph in pp.phases])
-    sol = _solve_refined(pp, guess, progress)
-    if tol is None:
-        return sol
-    history, rounds = [], int(pp.solver.get("mesh_rounds", 4))
-    for k in range(rounds + 1):
-        worst = [element_residuals(p) for p in sol.phases]
-        bad = [np.nonzero(w > tol)[0] for w in worst]
-        history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
-                        "split": sum(map(len, bad)), "per_phase": {p.extra["phase"]["name"]: {
-                            "elements": len(w), "max_residual": float(w.max()), "split": len(b)}
-                            for p, w, b in zip(sol.phases, worst, bad)}, "status": sol.status_msg})
-        if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
-            break
-        for ph, p, b in zip(pp.phases, sol.phases, bad):
-            lay_out_mesh_round(ph.problem, p, b)
-        pp.solver = mesh_round_solver(pp.solver)
-        sol = _continued(_solve_refined(pp, sol, progress), sol)
-    sol.extra["mesh_refinement"] = history
-    return sol
+    stage = Phases(pp, progress)
+    residual_tol(stage.solver, stage.name, stage.problems)  # bad input fails before the first solve
+    sol = refine_dense(stage, stage.solve(guess, warm=False), progress)
+    return refine_mesh(stage, sol, progress)
 
 
-def _continued(new, earlier):
-    """A solve continued from ``earlier`` reports the iterations and times of both, the whole and
-    each phase alike (one Ipopt run per round for all phases: the same totals)."""
-    count_earlier(new, earlier)
-    for part in new.phases:
-        part.iterations, part.wall_time_s, part.cpu_time_s, part.eval_time_s = (
-            new.iterations, new.wall_time_s, new.cpu_time_s, new.eval_time_s)
-    return new
+class Phases(Stage):
+    """A multi-phase problem as the refinement loops see it (ocframe.solver.refine.Stage). Its
+    rounds start cold: warm starts were measured and tuned on single-phase problems only."""
 
+    warm_rounds = False
 
-def _solve_refined(pp, guess, progress):
-    """One solve of all phases and its dense-mode refinement rounds."""
-    rounds = int(pp.solver.get("refine", DEFAULT_REFINE))
-    tol = float(pp.solver.get("refine_tol", 1e-6))
-    added = [[t / ph.problem.duration for t in ph.problem.parameterization.options.get("extra_times", [])]
-             for ph in pp.phases]
-    history, sol = [], None
-    for k in range(rounds + 1):
-        built = build_phases(pp, guess if sol is None else sol)
-        new = combine(built, *run_ipopt(built.model, pp, progress))
-        sol = new if sol is None else _continued(new, sol)
-        times = [violated_fractions(p, a, tol) if refines(ph.problem) else []
-                 for ph, p, a in zip(pp.phases, sol.phases, added)]
-        history.append(refinement_round(k, sol, sum(map(len, times)), history))
-        if not any(times) or sol.status not in (0, 1) or k == rounds:
-            break
-        for ph, p, a, extra in zip(pp.phases, sol.phases, added, times):
-            a[:] = sorted(a + extra)
-            lay_out_round(ph.problem, p, a)
-    if len(history) > 1 or history[0]["added_points"]:
-        sol.extra["refinement"] = history
-    return sol
+    def __init__(self, pp, progress):
+        self.pp, self.progress, self.name, self.n_points = pp, progress, pp.path.name, 0
+        self.problems = [ph.problem for ph in pp.phases]
+
+    @property
+    def solver(self):
+        return self.pp.solver
+
+    @solver.setter
+    def solver(self, value):
+        self.pp.solver = value
+
+    def parts(self, sol):
+        return list(sol.phases)
+
+    def solve(self, guess, warm):
+        built = build_phases(self.pp, guess)
+        self.n_points = sum(len(b.transcription.times) for b in built.phases)
+        return combine(built, *run_ipopt(built.model, self.pp, self.progress))
+
+    def continued(self, new, earlier):
+        """Each phase reports the totals too (one Ipopt run per round for all phases)."""
+        count_earlier(new, earlier)
+        for part in new.phases:
+            part.iterations, part.wall_time_s, part.cpu_time_s, part.eval_time_s = (
+                new.iterations, new.wall_time_s, new.cpu_time_s, new.eval_time_s)
+        return new
 
 
 def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
@@ -140,7 +112,7 @@ def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
     warnings = [f"phase {sol.extra['phase']['name']}: {w}" for sol in parts for w in sol.extra.get("warnings", [])]
     if warnings:
         total.extra["warnings"] = warnings
-    total._built = built
+    total.built = built
     return total
 
 

@@ -67,8 +67,8 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
         multipliers=multipliers,
         history=history,
     )
-    sol._sample = lambda t: _sample(built, t)
-    sol._built = built
+    sol.sampler = lambda t: _sample(built, t)
+    sol.built = built
     # Cost terms as optimized (Pyomo's own value of each term's Expression).
     costs = {"J": sol.objective}
     for coef, comp in built.transcription.model.objective._ocframe_terms:
@@ -95,8 +95,8 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     found, per_family = path_violations(built, traj)
     worst = (np.max([rel.max(axis=1) for rel, _ in per_family.values()], axis=0) if per_family
              else np.zeros(len(traj["t"])))
-    sol._violation_rows = (np.asarray(traj["t"]), worst)
-    sol._family_rows = per_family
+    sol.violation_rows = (np.asarray(traj["t"]), worst)
+    sol.family_rows = per_family
     sol.violations.update(found)
     sol.extra["torque_limits"] = {j: list(v) for j, v in ctx.torque_limits.items()}
     sol.extra["cost"] = {"plugin": built.problem.cost.plugin, "options": dict(built.problem.cost.options)}
@@ -106,7 +106,10 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     forces = [f for _, contrib, _ in built.contributions.values() for f in contrib.forces]
     if forces:
         sol.extra["contact_forces"] = forces
-    sol.extra["physics"] = physics_report(model, traj, list(model.actuated_names), forces)
+    points = _point_forces(built, forces)
+    if points:
+        sol.extra["point_forces"] = points
+    sol.extra["physics"] = physics_report(model, traj, list(model.actuated_names), forces, points)
     for key, spec in built.problem.report.items():
         sol.extra[key] = _reported(built, traj, key, spec)
     return sol
@@ -190,6 +193,29 @@ def describe_violation(name, v) -> str:
     where = "between constraint points" if v.get("between_points") else "at a constraint point"
     return (f"{name}: {v['worst']} = {v['value']:.4g}{unit} (bound {v['bound']:.4g}{unit}) at t = {v['t']:.4g} s, "
             f"{where}; {v['relative']:.2e} relative")
+
+
+def _point_forces(built, forces):
+    """The contact forces at the parameterization's own points, where they are variables:
+    {"t": [...], column: [...]} (sorted by time), or {} where there are none."""
+    tr = built.transcription
+    columns = {c for f in forces for c in f["columns"] if c is not None}
+    if not columns or tr.interpolate is None:
+        return {}
+    pts = np.asarray(tr.sets["dynamics"])
+    t = tr.times[pts] * time_scale(built)
+    order = np.argsort(t, kind="stable")
+    out = {"t": t[order].tolist()}
+    for name, (spec, contrib, fams) in built.contributions.items():
+        for aux in contrib.auxiliaries:
+            if aux.at != "dynamics" or not aux.labels:
+                continue
+            var = tr.model.component(name).component(f"aux_{aux.name}")
+            for k, label in enumerate(aux.labels):
+                if label in columns:
+                    vals = np.array([pyo.value(var[i, k]) for i in range(len(pts))], float)
+                    out[label] = vals[order].tolist()
+    return out if len(out) > 1 else {}
 
 
 def _sample(built, t):

@@ -12,8 +12,6 @@ import ocframe.core.registry as _registry
 from ocframe.core.errors import OcframeError
 from ocframe.model.physics import residual
 from ocframe.problem.modes import refines
-from ocframe.solver.ipopt import solve_built
-from ocframe.transcription.build import build
 from ocframe.transcription.spline import interval_of
 
 #: Dense-mode refinement rounds when [solver] refine is not given.
@@ -30,63 +28,89 @@ WARM_FRACTION = 0.2
 
 
 #: Ipopt's options for a mesh round, a cold start from the previous mesh's optimum: a small,
-#: monotone barrier. With the adaptive one, a round on the impact rod of tests/test_phases.py
-#: (12 -> 14 elements) started at mu = 1, its oracle raised mu to 300 on the second iteration and
-#: the solve left J = 0.007 for another optimum, J = 3.76, 30 N m off the equations of motion
-#: between the collocation points; with these the same rounds end at J = 0.0074, 0.017 N m.
+#: monotone barrier, because the adaptive one starts far from that optimum and can leave it for
+#: another (docs/benchmarks.md).
 MESH_ROUND_IPOPT = {"mu_strategy": "monotone", "mu_init": 1e-4}
 
 
-def refine_dense(problem, built, sol, progress, base_iterations=0):
+class Stage:
+    """What the refinement loops need of a problem, one phase or several (ocframe.solver.driver
+    and ocframe.solver.phases provide one each), so that one loop refines both.
+
+    ``problems``: the single-phase problems whose points and meshes a round lays out (one per
+    phase); ``parts(sol)``: their Solutions in ``sol`` (the same order); ``n_points``: the points of
+    the last build; ``solver``: the [solver] table Ipopt reads (a mesh round changes it);
+    ``solve(guess, warm)``: build anew and solve from ``guess``, warm from its primal-dual point when
+    ``warm``; ``continued(new, earlier)``: ``new`` reporting the iterations and times of both."""
+
+    name: str  # the problem file's name, for errors
+    problems: list
+    solver: dict
+    n_points: int
+    warm_rounds: bool
+
+    def parts(self, sol):  # pragma: no cover - the protocol
+        raise NotImplementedError
+
+    def solve(self, guess, warm):  # pragma: no cover
+        raise NotImplementedError
+
+    def continued(self, new, earlier):  # pragma: no cover
+        raise NotImplementedError
+
+
+def refine_dense(stage, sol, progress, base_iterations=0):
     """Dense-mode refinement: while some path constraint is violated on the 50-per-subinterval grid
     by more than ``refine_tol`` (relative), add the violating grid times as constraint points and
     solve again from the previous solution (at most ``refine`` rounds, 5 unless ``[solver] refine``
-    says otherwise: dense mode means what it says). Needs a parameterization with the "refine"
-    capability (an ``extra_times`` option) in a mode where path points are dense. With a free
-    duration the points are kept as fractions of it, and each round starts from the last optimal
-    duration."""
-    rounds = int(problem.solver.get("refine", DEFAULT_REFINE))
-    tol = float(problem.solver.get("refine_tol", 1e-6))
-    if rounds <= 0 or not refines(problem):
-        sol.__dict__.pop("_point", None)
+    says otherwise: dense mode means what it says). Only the problems (phases) with the "refine"
+    capability in dense mode take points. With a free duration the points are kept as fractions
+    of it, and each round starts from the last optimal duration."""
+    rounds = int(stage.solver.get("refine", DEFAULT_REFINE))
+    tol = float(stage.solver.get("refine_tol", 1e-6))
+    dense = [refines(problem) for problem in stage.problems]
+    if rounds <= 0 or not any(dense):
+        sol.__dict__.pop("ipopt_point", None)
         return sol
-    T0 = problem.duration
-    added = [t / T0 for t in problem.parameterization.options.get("extra_times", [])]  # fractions of T
+    # fractions of each problem's duration
+    added = [[t / problem.duration for t in problem.parameterization.options.get("extra_times", [])]
+             for problem in stage.problems]
+    margins = [hold_margin(problem) for problem in stage.problems]
     history = []
-    margin = hold_margin(problem)
     for k in range(rounds):
-        times = violated_fractions(sol, added, tol)
-        history.append(refinement_round(k, sol, len(times), history, base_iterations))
-        if problem.hold is not None:
-            history[-1]["held_pieces"] = {f: sum(map(len, v)) for f, v in problem.hold.items()}
-        hold = problem.hold if problem.hold is None else held_pieces(sol, problem.hold, margin, tol)
+        parts = stage.parts(sol)
+        times = [violated_fractions(part, a, tol) if d else [] for part, a, d in zip(parts, added, dense)]
+        history.append(refinement_round(k, sol, sum(map(len, times)), history, base_iterations))
+        holds = [problem.hold for problem in stage.problems]
+        if any(h is not None for h in holds):
+            history[-1]["held_pieces"] = {f: sum(map(len, v)) for h in holds if h is not None for f, v in h.items()}
+        new_holds = [h if h is None else held_pieces(part, h, margin, tol)
+                     for h, part, margin in zip(holds, parts, margins)]
         # Held on the whole grid, the optimum stays one when more rows come within the margin of
-        # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point. Measured
-        # (mumps_pivtol = 1e-4 on the constrained handstand): such a round took 21 iterations for nothing.
+        # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point.
         # Ipopt's Solved_To_Acceptable_Level (status 1) is converged too: refine on from it.
-        if (not times and (hold == problem.hold or not sol.violating_times(tol))) or sol.status not in (0, 1):
+        settled = all(not t and (new == h or not part.violating_times(tol))
+                      for t, new, h, part in zip(times, new_holds, holds, parts))
+        if settled or sol.status not in (0, 1):
             break
-        problem.hold = hold
-        added = sorted(added + times)
-        lay_out_round(problem, sol, added)
-        # Warm only after a few added points: measured on the four N = 20 handstands, after adding
-        # 1-49 points to 200-380 a warm round took 9-29 iterations against 18-47 cold, after adding
-        # 50-177 it took 45-94 against 19-66 (Ipopt's barrier is near zero, the new rows violated).
-        few = len(times) <= WARM_FRACTION * len(built.transcription.times)
-        built = build(problem, guess=sol)
-        new = solve_built(built, progress=progress, warm=sol if few else None)
-        count_earlier(new, sol)
-        sol = new
+        for problem, part, a, extra, hold in zip(stage.problems, parts, added, times, new_holds):
+            problem.hold = hold
+            a[:] = sorted(a + extra)
+            lay_out_round(problem, part, a)
+        # Warm only after a few added points: once a round adds many, the new rows are violated
+        # at the warm start while Ipopt's barrier is near zero (docs/benchmarks.md).
+        few = sum(map(len, times)) <= WARM_FRACTION * stage.n_points
+        sol = stage.continued(stage.solve(sol, warm=few and stage.warm_rounds), sol)
     sol.extra["refinement"] = history
-    sol.__dict__.pop("_point", None)  # the last round's primal-dual point: no further round reads it
+    sol.__dict__.pop("ipopt_point", None)  # the last round's primal-dual point: no further round reads it
     return sol
 
 
 def hold_margin(problem):
     """[solver] hold_margin; by default DEFAULT_HOLD_MARGIN for a parameterization with the "hold"
     capability (spline-c3), else inf (every constraint everywhere). Collocation does not declare it:
-    measured on the somersault flight (N = 20, alpha = 1), held near its bounds only it ended in a
-    worse local optimum (J = 0.6005 against 0.3565 held everywhere)."""
+    held near its bounds only, the somersault flight ended in a worse local optimum
+    (docs/benchmarks.md)."""
     plugin = _registry.load("parameterizations", problem.parameterization.plugin)
     default = DEFAULT_HOLD_MARGIN if "hold" in getattr(plugin, "capabilities", ()) else math.inf
     margin = problem.solver.get("hold_margin", default)
@@ -101,11 +125,8 @@ def held_pieces(sol, hold, margin, tol):
     one list of subintervals per row) and every subinterval where ``sol`` violates the row by more
     than ``tol`` or runs within ``margin`` of its bound on the 50-per-subinterval grid. Rows far
     from their bounds do not shape the optimum but cost the KKT factorization as much as active
-    ones: measured on the constrained handstand (N = 20, alpha = 0.01), 652 of the 720 (row,
-    subinterval) pairs run farther than 2 % of their excursion from their bounds at the dense
-    optimum; held row by row rather than family by family, 88 (row, subinterval) pairs against
-    306 run within 5 % of their bounds at the knots-mode optimum."""
-    t, per_family = sol._violation_rows[0], sol._family_rows
+    ones, and most rows run far from them (docs/benchmarks.md); so each row is held on its own."""
+    t, per_family = sol.violation_rows[0], sol.family_rows
     knots = np.asarray(sol.knots, float)
     piece = interval_of(knots, t)
     out = {}
@@ -148,29 +169,34 @@ def count_earlier(sol, earlier):
     sol.eval_time_s += earlier.eval_time_s
 
 
-def refine_mesh(problem, sol, progress):
+def refine_mesh(stage, sol, progress):
     """Mesh refinement on the equations of motion (``[solver] residual_tol``, N m): while the
-    residual between collocation points exceeds the tolerance in some elements, halve those
-    elements and solve again from the previous solution (at most ``mesh_rounds``, default 4).
-    Needs a parameterization with a ``mesh`` option (collocation)."""
-    tol = residual_tol(problem.solver, problem.path.name, [problem])
+    residual between collocation points exceeds the tolerance in some elements (of any phase),
+    halve those elements and solve again from the previous solution, with its dense-mode rounds
+    (at most ``mesh_rounds``, default 4). Needs a parameterization with a ``mesh`` option
+    (collocation)."""
+    tol = residual_tol(stage.solver, stage.name, stage.problems)
     if tol is None:
         return sol
-    rounds = int(problem.solver.get("mesh_rounds", 4))
+    rounds = int(stage.solver.get("mesh_rounds", 4))
     history = []
     for k in range(rounds + 1):
-        worst = element_residuals(sol)
-        bad = np.nonzero(worst > tol)[0]
-        history.append({"round": k, "elements": len(worst), "max_residual": float(worst.max()),
-                        "split": len(bad), "status": sol.status_msg})
-        if not len(bad) or sol.status not in (0, 1) or k == rounds:
+        parts = stage.parts(sol)
+        worst = [element_residuals(part) for part in parts]
+        bad = [np.nonzero(w > tol)[0] for w in worst]
+        history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
+                        "split": sum(map(len, bad)), "status": sol.status_msg})
+        if len(parts) > 1 or sol.phases:
+            history[-1]["per_phase"] = {part.extra["phase"]["name"]: {
+                "elements": len(w), "max_residual": float(w.max()), "split": len(b)}
+                for part, w, b in zip(parts, worst, bad)}
+        if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
             break
-        lay_out_mesh_round(problem, sol, bad)
-        problem.solver = mesh_round_solver(problem.solver)
-        built = build(problem, guess=sol)
-        new = refine_dense(problem, built, solve_built(built, progress=progress), progress)
-        count_earlier(new, sol)
-        sol = new
+        for problem, part, b in zip(stage.problems, parts, bad):
+            lay_out_mesh_round(problem, part, b)
+        stage.solver = mesh_round_solver(stage.solver)
+        new = refine_dense(stage, stage.solve(sol, warm=False), progress)
+        sol = stage.continued(new, sol)
     sol.extra["mesh_refinement"] = history
     return sol
 
@@ -178,7 +204,7 @@ def refine_mesh(problem, sol, progress):
 def element_residuals(sol):
     """Largest |equations-of-motion residual| (N m or N) on the saved grid within each element."""
     traj = sol.trajectory()
-    res, _ = residual(sol._built.ctx.model, traj, list(sol.actuated_names), sol.extra.get("contact_forces", []))
+    res, _ = residual(sol.built.ctx.model, traj, list(sol.actuated_names), sol.extra.get("contact_forces", []))
     worst = np.abs(res).max(axis=1)
     t, k = np.asarray(traj["t"]), np.asarray(sol.knots)
     elem = interval_of(k, t)

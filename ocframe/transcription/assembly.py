@@ -81,7 +81,7 @@ class Transcription:
     expressions: dict = field(default_factory=dict)
     between: dict = field(default_factory=dict)
     # point -> point_vars' answer, cleared where ocframe adds auxiliaries (every family asks for
-    # every point: measured, a third of a dense handstand build went into answering again).
+    # every point, and answering again was a third of a dense build).
     _point_vars: dict = field(default_factory=dict, repr=False)
     # "dynamics" points whose torques nothing but the equations of motion read: ocframe drops those
     # rows and fixes the torques there, then sets them by inverse dynamics after the solve.
@@ -214,8 +214,7 @@ def _initialize(var, aux, pts, symbols, ctx, tr):
         return
     rows = list(init) if isinstance(init, (list, tuple, sp.MatrixBase)) else [init]
     # Only the symbols the expressions read: pyo.value of a spline's q(t_p) Expression walks its
-    # tree (measured: a knots-mode build of the constrained handstand 1.21 s with every symbol
-    # evaluated at every point, 0.57 s with these).
+    # tree, and evaluating every symbol at every point doubled a build.
     used = used_inputs(rows, symbols)
     f = sp.lambdify(used, rows, "numpy")
     for i, p in enumerate(pts):
@@ -290,9 +289,8 @@ def drop_repeated_rows(tr: Transcription, placed):
     """Where two constraint rows are the same expression at the same point and the bounds of one
     lie within the other's (a problem's joint range inside the safeguards' range of the same joint),
     only the tighter row is kept (the first of equal ones). Held twice, both rows go active
-    together: their gradients are equal, which breaks Ipopt's constraint qualification -- measured on
-    the constrained handstand (N = 20, alpha = 0.01, dense): 441 iterations, J = 0.55858 with the
-    knee and ankle rows held twice, 379 iterations, J = 0.55829 in half the time with them held once.
+    together: their gradients are equal, which breaks Ipopt's constraint qualification (and costs
+    iterations, docs/benchmarks.md).
     ``placed``: (PointwiseConstraint, FamilyData) pairs in the order the plugins were placed."""
     rows = {}
     for c, fd in placed:
@@ -328,8 +326,6 @@ def rows_as_variable_bounds(tr: Transcription, placed):
     (the dense-grid checks and drop_unread_torques read it); only its rows there are dropped, and
     recorded in ``fd.as_bounds`` ((point, row, VarData)) for their multipliers (z_U - z_L, each
     side where the row's bound is the variable's).
-    Measured on the constrained handstand (N = 20, alpha = 0.01, dense): 2671 -> 2482 rows in the
-    knots-mode start, 4909 -> 4587 in the largest round; 393 -> 387 iterations, 31 -> 27 s.
     ``placed``: (PointwiseConstraint, FamilyData) pairs."""
     for c, fd in placed:
         fd.as_bounds = []
@@ -429,9 +425,8 @@ def set_scaling(tr: Transcription, ctx: Context):
     """Pyomo ``scaling_factor`` suffix for the pointwise torques and auxiliaries (slacks), one
     factor per component: torques 1 / the largest torque limit (when a torque-bounds plugin set
     them), otherwise 1 / (the largest start magnitude, at least 1), so that Ipopt sees torques of
-    ~100 N m and powers of ~100 W at the order of the joint angles. Measured on the free handstand
-    (N = 20, alpha = 0.01): per-joint factors ended in worse local minima (J = 0.259, 0.275) than
-    one factor per component (0.177), unscaled 0.302. A suffix value the user sets on the model
+    ~100 N m and powers of ~100 W at the order of the joint angles; per-joint factors ended in worse
+    local minima (docs/benchmarks.md). A suffix value the user sets on the model
     before solving wins (ocframe only fills missing entries)."""
     m = tr.model
     suffix = m.component("scaling_factor")

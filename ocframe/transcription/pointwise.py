@@ -143,9 +143,8 @@ class _PyomoBuilder:
 
     The rows become a Python function of a point's Pyomo objects once per process (cached by rows,
     inputs and parameters: every refinement round rebuilds the same families), so a point costs
-    Pyomo's operator calls only, not a walk of the SymPy tree and SymPy's float conversions
-    (measured with Transcription's point_vars memo: a dense build of the constrained handstand,
-    N = 20, 2.4 s -> 1.1 s, a knots-mode build 1.45 s -> 0.75 s)."""
+    Pyomo's operator calls only, not a walk of the SymPy tree and SymPy's float conversions, which
+    halves a build."""
 
     def __init__(self, exprs, inputs, params):
         key = (tuple(exprs), tuple(inputs), tuple(params))

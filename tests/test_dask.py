@@ -52,14 +52,23 @@ def _table(out):
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
 
 
+def _timeless(obj):
+    """solution.json's dict without its times, at any depth (a dense solve's knots-mode start
+    reports its own)."""
+    if isinstance(obj, dict):
+        return {k: _timeless(v) for k, v in obj.items() if k not in TIMING_KEYS}
+    if isinstance(obj, list):
+        return [_timeless(v) for v in obj]
+    return obj
+
+
 def _starts(out):
     """{point/start-k: (solution.json without times, trajectory.csv bytes)} of every saved start."""
     got = {}
     for d in sorted(out.glob("*/start-*")):
         if (d / "solution.json").exists():
             sol = json.loads((d / "solution.json").read_text())
-            got[f"{d.parent.name}/{d.name}"] = ({k: v for k, v in sol.items() if k not in TIMING_KEYS},
-                                                (d / "trajectory.csv").read_bytes())
+            got[f"{d.parent.name}/{d.name}"] = (_timeless(sol), (d / "trajectory.csv").read_bytes())
     return got
 
 

@@ -23,7 +23,7 @@ CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
 import numpy
-from ocframe.model.model import load_model
+from ocframe import load_model
 t1 = time.perf_counter()
 m = load_model(sys.argv[1])
 fams = [m.family("inverse_dynamics"), m.family("root_wrench")]
@@ -50,7 +50,7 @@ def main():
         sys.path.insert(0, str(ROOT))
         import numpy as np
 
-        from ocframe.model.model import load_model
+        from ocframe import load_model
 
         m = load_model(MODEL)
         fam = m.family("inverse_dynamics")

@@ -11,7 +11,6 @@ from ocframe.core.errors import OcframeError
 from ocframe.core.examples import examples_dir, list_examples, main_problem
 
 
-
 def _progress(stream=sys.stderr):
     """Ipopt's progress in one line, rewritten in place on a terminal."""
     tty = stream.isatty()
@@ -128,14 +127,14 @@ def cmd_solve(args):
         raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
                            "give a directory path that can be created") from None
     print(f"solving {path} -> {out}/", file=sys.stderr)
-    workers = None if args.no_plots else _figure_workers(getattr(problem, "model_path", None))
+    workers = None if args.no_plots else figure_workers(getattr(problem, "model_path", None))
     try:
         progress = _progress()
         sol = solve(problem, progress=progress)
         progress.done()
         sol.save(out)
         if not args.no_plots:
-            _draw_figures(out, workers)
+            draw_figures(out, workers)
     finally:
         # Waited for: left running (wait=False), the pool's manager thread can close its wake-up
         # pipe just as the interpreter's exit hook writes to it (Python 3.11 checks the pipe without
@@ -155,7 +154,7 @@ def cmd_solve(args):
 FIGURE_SHARES = (("torques", "contact", "forces"), ("optima", "stick", "gif"))
 
 
-def _figure_workers(model_path):
+def figure_workers(model_path):
     """The pool of figure workers, warming up; None on a single core, where they would slow the solve."""
     import os
 
@@ -180,10 +179,12 @@ def _warm_figures(model_path):
     import numpy as np
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the solve's (it returns what it has)
-    import ocframe.reports.plots as _plots
-    model = _plots._load_model(model_path)
+    import ocframe.reports.plots as plots
+    from ocframe.reports.common import load_model_quietly
+
+    model = load_model_quietly(model_path)
     if model is not None:
-        _plots.stick_segments(model, np.zeros((1, len(model.joint_names))))
+        plots.stick_segments(model, np.zeros((1, len(model.joint_names))))
 
 
 def _share(out, figures=None):
@@ -194,7 +195,7 @@ def _share(out, figures=None):
     return plot_solution(out, figures=figures or FIGURES)
 
 
-def _draw_figures(out, workers):
+def draw_figures(out, workers):
     """The saved solution's figures, by the workers (in this process if there are none or they broke)."""
     from concurrent.futures.process import BrokenProcessPool
 

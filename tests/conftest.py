@@ -22,7 +22,7 @@ def _ocframe_cache_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def handstand_model():
-    from ocframe.model.model import load_model
+    from ocframe import load_model
 
     return load_model(HANDSTAND_MODEL)
 

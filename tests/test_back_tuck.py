@@ -19,9 +19,7 @@ import numpy as np
 import pytest
 from conftest import phase
 
-from ocframe import solve
-from ocframe.model.model import load_model
-from ocframe.problem.files import load_problem
+from ocframe import load_model, load_problem, solve
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "back-tuck"
 OVER = {"N_push": 6, "N_toes": 3, "N_flight": 30, "N_landing": 5}

@@ -12,8 +12,8 @@ from hypothesis.extra.numpy import arrays
 import ocframe.codegen.cache as _cache
 import ocframe.codegen.cbuild as _cbuild
 import ocframe.codegen.family as _codegen
+from ocframe import OcframeError
 from ocframe.codegen import compile_family, family_key
-from ocframe.core.errors import OcframeError
 
 x, y, w = sp.symbols("x y w")
 a = sp.Symbol("a")

@@ -287,10 +287,10 @@ def test_problem_travels_as_text(problem, tmp_path):
     """Every example problem file, merged with what it extends, comes back from the bundle's text
     as the same problem, loaded from a directory that holds nothing else."""
     from ocframe.problem.files import load_problem, read_merged
-    from ocframe.sweep.executors import _unpack, problem_bundle
+    from ocframe.sweep.executors import problem_bundle, unpack_bundle
 
     bundle = problem_bundle(problem, {})
-    path = _unpack(bundle, tmp_path / "w")
+    path = unpack_bundle(bundle, tmp_path / "w")
     merged = read_merged(problem.resolve(), (problem.resolve(),))
     text = bundle["toml"]
     for name, data in bundle["files"].items():  # a file a plugin option names travels as bytes

@@ -21,9 +21,9 @@ from pathlib import Path
 import pytest
 
 import ocframe
+from ocframe import load_problem
 from ocframe.cli import build_parser, main
 from ocframe.core.examples import main_problem
-from ocframe.problem.files import load_problem
 from ocframe.problem.problem import parse_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,6 +152,9 @@ def test_command(item):
         made = _outputs(page)
         assert any(d == o or o in d.parents for o in made), \
             f"{page.name}: `{text}` reads {d}, which no solve or sweep of the page writes ({made})"
+    elif args.cmd == "examples":
+        code, out, err = _run(argv[:1])  # listing only: a page's --copy DIR would write into the checkout
+        assert code == 0 and "handstand/constrained.toml" in out, err
     else:  # a new command: document how to check it here
         pytest.fail(f"no check for `ocframe {args.cmd}`")
 

@@ -8,9 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe import Solution, solve
-from ocframe.model.model import load_model
-from ocframe.problem.files import load_problem
+from ocframe import Solution, load_model, load_problem, solve
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "handstand"
 Q_T = np.radians([87.0, 0.0, 0.0, 0.0, 0.0, 30.0, 0.0, 0.0, 30.0])

@@ -10,8 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ocframe import build, solve
-from ocframe.problem.files import load_problem
+from ocframe import build, load_problem, solve
 from ocframe.transcription.assembly import Transcription, held_points
 
 DATA = Path(__file__).resolve().parent / "data"

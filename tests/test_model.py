@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from ocframe.core.errors import OcframeError
+from ocframe import OcframeError
 from ocframe.model.model import load_model, model_from_dict
 
 

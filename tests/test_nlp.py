@@ -17,8 +17,7 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from ocframe import build, solve
-from ocframe.problem.files import load_problem
+from ocframe import build, load_problem, solve
 from ocframe.problem.problem import PluginSpec
 from ocframe.solver.nlp import OcframeNLP
 

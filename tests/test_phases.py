@@ -11,8 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ocframe import OcframeError, Solution, load_model, solve
-from ocframe.problem.files import load_problem
+from ocframe import OcframeError, Solution, load_model, load_problem, solve
 
 DATA = Path(__file__).resolve().parent / "data"
 DI = DATA / "double_integrator_phases.toml"

@@ -46,7 +46,7 @@ def test_figure_workers_draw_the_same_figures(saved, tmp_path):
     """`ocframe solve` draws its figures in two worker processes, each a share of them: the shares
     cover every figure, and together they write what plot_solution writes by itself, byte for byte
     for the PNGs (the same code on the same data)."""
-    from ocframe.cli import FIGURE_SHARES, _draw_figures, _figure_workers
+    from ocframe.cli import FIGURE_SHARES, draw_figures, figure_workers
     from ocframe.reports.plots import FIGURES, plot_solution
 
     assert sorted(sum(FIGURE_SHARES, ())) == sorted(FIGURES)
@@ -54,9 +54,9 @@ def test_figure_workers_draw_the_same_figures(saved, tmp_path):
     shutil.copytree(saved, d)
     for f in list(d.glob("*.png")) + list(d.glob("*.gif")):
         f.unlink()
-    workers = _figure_workers(HANDSTAND_MODEL)
+    workers = figure_workers(HANDSTAND_MODEL)
     try:
-        drawn = _draw_figures(d, workers)
+        drawn = draw_figures(d, workers)
     finally:
         if workers is not None:
             workers.shutdown()

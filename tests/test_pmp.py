@@ -5,13 +5,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from ocframe import OcframeError
-from ocframe.analysis.pmp import (
-    dez,
-    dez_interval,
-    elementary_max,
-    optimal_torque,
-    sign_form,
-)
+from ocframe.analysis.pmp import dez, dez_interval, elementary_max, optimal_torque, sign_form
 
 SETTINGS = settings(max_examples=200, deadline=None)
 

@@ -16,8 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ocframe import OcframeError, load_model, solve
-from ocframe.problem.files import load_problem
+from ocframe import OcframeError, load_model, load_problem, solve
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"

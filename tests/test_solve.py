@@ -17,9 +17,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_bvp
 
-from ocframe import Solution, build, solve
-from ocframe.core.errors import OcframeError
-from ocframe.problem.files import load_problem
+from ocframe import OcframeError, Solution, build, load_problem, solve
 
 DATA = Path(__file__).resolve().parent / "data"
 DOUBLE_INTEGRATOR = DATA / "double_integrator.toml"

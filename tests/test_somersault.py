@@ -13,9 +13,7 @@ import numpy as np
 import pytest
 from conftest import collocation_times
 
-from ocframe import solve
-from ocframe.model.model import load_model
-from ocframe.problem.files import load_problem
+from ocframe import load_model, load_problem, solve
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "somersault"
 N = 20

@@ -8,14 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ocframe import OcframeError
-from ocframe.transcription.spline import (
-    basis,
-    coefficient_map,
-    fit,
-    gauss_legendre,
-    knots,
-    parameters_from_function,
-)
+from ocframe.transcription.spline import basis, coefficient_map, fit, gauss_legendre, knots, parameters_from_function
 
 SETTINGS = settings(max_examples=60, deadline=None)
 

@@ -9,9 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocframe import Solution
-from ocframe.core.errors import OcframeError
-from ocframe.problem.files import load_problem
+from ocframe import OcframeError, Solution, load_problem
 from ocframe.sweep.runner import run_sweep
 from ocframe.sweep.spec import load_sweep, sweep_points
 from ocframe.sweep.starts import perturbed_guess

@@ -129,7 +129,7 @@ def test_collocation_without_a_mode_is_dense_and_refined():
     """A collocation file that does not say mode is in the plugin's default mode, dense, and so is
     refined like one that says it (before, refinement read a missing mode as knots: the state bound
     was left 1.0e-4 relative above between the points)."""
-    from ocframe.problem.files import load_problem
+    from ocframe import load_problem
 
     p = load_problem(DATA / "state_constrained.toml", {"scheme": "collocation"})
     del p.parameterization.options["mode"]
@@ -143,7 +143,7 @@ def test_mesh_refinement_drives_the_dynamics_residual_below_its_tolerance():
     """The passive double pendulum on 4 elements leaves 1.9e-2 N m between its collocation points;
     residual_tol = 1e-3 halves the elements where it is larger until it is not (measured: 4 -> 8 ->
     13 elements, 1.9e-2 -> 2.5e-3 -> 8.1e-4 N m); the free swing stays the optimum."""
-    from ocframe.problem.files import load_problem
+    from ocframe import load_problem
 
     p = load_problem(DATA / "passive_swing.toml", {"N": 4})
     p.solver["residual_tol"] = 1e-3
@@ -158,7 +158,7 @@ def test_mesh_refinement_drives_the_dynamics_residual_below_its_tolerance():
 
 
 def test_mesh_refinement_needs_a_mesh(tmp_path):
-    from ocframe.problem.files import load_problem
+    from ocframe import load_problem
 
     p = load_problem(DATA / "double_integrator.toml")
     p.solver["residual_tol"] = 1e-3

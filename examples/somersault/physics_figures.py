@@ -14,8 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ocframe import Solution
-from ocframe.model.model import load_model
+from ocframe import Solution, load_model
 
 HERE = Path(__file__).resolve().parent
 

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocframe import Solution, solve
-from ocframe.model.model import load_model
+from ocframe import Solution, load_model, solve
 
 HERE = Path(__file__).resolve().parent
 

@@ -37,7 +37,6 @@ from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
 
 from ocframe.reports.common import COMPARE_COLORS, Loaded, grid_shape, new_figure, pad_ylim, save, short
-from ocframe.reports.common import load_model_quietly as _load_model  # noqa: F401  (ocframe/cli.py warms with it)
 from ocframe.reports.compare import plot_comparison, plot_optima, plot_sweep_optima
 from ocframe.reports.scene import plot_gif, plot_stick, stick_segments
 

@@ -105,7 +105,7 @@ def _carry(obj, base: Path, files: dict):
     return obj
 
 
-def _unpack(bundle: dict, into: Path) -> Path:
+def unpack_bundle(bundle: dict, into: Path) -> Path:
     (into / "model").mkdir(parents=True)
     name, text = bundle["model"]
     (into / "model" / name).write_bytes(text)
@@ -176,7 +176,7 @@ def run_start(task: dict) -> dict:
 
         with tempfile.TemporaryDirectory(prefix="ocframe-start-") as tmp:
             tmp = Path(tmp)
-            problem = load_problem(_unpack(task["bundle"], tmp / "problem"), task["overrides"])
+            problem = load_problem(unpack_bundle(task["bundle"], tmp / "problem"), task["overrides"])
             if kind == "continuation":
                 _write_files(tmp / "continuation", task["from_files"])
                 guess, text = Solution.load(tmp / "continuation"), f"continuation from {task['from']}"

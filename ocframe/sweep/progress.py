@@ -52,13 +52,7 @@ class Display:
         self._bar = None
         if self.live:
             from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
             console = Console(file=stream, highlight=False)
             # short texts and a bar that takes what is left: the line fits 80 columns

@@ -26,28 +26,11 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     tr, ctx, model = built.transcription, built.ctx, built.ctx.model
     restore_unread_torques(ctx, tr)
     status = int(info["status"])
-    # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
-    success = status == 0
-    mult = np.asarray(info["mult_g"], float)
     scale = time_scale(built)
-    duration = ctx.duration * scale
-    multipliers = {}
-    for fd, idx, row0 in nlp._families:
-        if families is not None and id(fd) not in families:
-            continue
-        P, m = len(fd.inputs), fd.family.n_out
-        values = fd.spread(mult, row0)  # absent rows: 0
-        for i, r, v in getattr(fd, "as_bounds", ()):  # a row held as its variable's bounds: z_U - z_L
-            j = nlp._col.get(id(v))
-            if j is not None:  # of the sides it bounds (another row may bound the other, tighter)
-                values[i * m + r] = (float(info["mult_x_U"][j]) * (fd.upper[i, r] == v.ub)
-                                     - float(info["mult_x_L"][j]) * (fd.lower[i, r] == v.lb))
-        multipliers[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
-                                                     "labels": list(fd.labels),
-                                                     "values": values.reshape(P, m).tolist()}
     sol = Solution(
         problem=built.problem.name,
-        success=success,
+        # Ipopt's own codes: 0 Solve_Succeeded, 1 Solved_To_Acceptable_Level; everything else failed.
+        success=status == 0,
         status=status,
         status_msg=_status_msg(info),
         message="interrupted by the user" if interrupted else _status_msg(info),
@@ -62,24 +45,56 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
         hessian=hessian,
         joint_names=list(model.joint_names),
         actuated_names=list(model.actuated_names),
-        duration=duration,
+        duration=ctx.duration * scale,
         knots=(np.asarray(tr.knots) * scale).tolist(),
-        multipliers=multipliers,
+        multipliers=_multipliers(built, nlp, info, families),
         history=history,
     )
     sol.sampler = lambda t: _sample(built, t)
     sol.built = built
-    # Cost terms as optimized (Pyomo's own value of each term's Expression).
-    costs = {"J": sol.objective}
-    for coef, comp in built.transcription.model.objective._ocframe_terms:
-        costs[comp.local_name] = float(pyo.value(comp))
-    if not success:  # Ipopt may stop before evaluating (e.g. too few degrees of freedom): J of the point
-        costs["J"] = sol.objective = float(sum(float(c) * costs[comp.local_name]
-                                               for c, comp in built.transcription.model.objective._ocframe_terms))
-    sol.costs = costs
-    grid = sol.grid()
-    traj = sol.trajectory(grid)
+    sol.costs = _costs(built, sol)
+    traj = sol.trajectory(sol.grid())
     sol.initial_kinetic_energy = float(model.energy(traj["q"][0], traj["qd"][0])[0])
+    _check(built, sol, traj)
+    return sol
+
+
+def _multipliers(built, nlp, info, families):
+    """Every constraint family's multipliers at its points (0 where a row is absent)."""
+    tr, scale = built.transcription, time_scale(built)
+    mult = np.asarray(info["mult_g"], float)
+    out = {}
+    for fd, idx, row0 in nlp._families:
+        if families is not None and id(fd) not in families:
+            continue
+        P, m = len(fd.inputs), fd.family.n_out
+        values = fd.spread(mult, row0)  # absent rows: 0
+        for i, r, v in getattr(fd, "as_bounds", ()):  # a row held as its variable's bounds: z_U - z_L
+            j = nlp._col.get(id(v))
+            if j is not None:  # of the sides it bounds (another row may bound the other, tighter)
+                values[i * m + r] = (float(info["mult_x_U"][j]) * (fd.upper[i, r] == v.ub)
+                                     - float(info["mult_x_L"][j]) * (fd.lower[i, r] == v.lb))
+        out[fd.qualified_name or fd.name] = {"t": (tr.times[fd.points] * scale).tolist(),
+                                             "labels": list(fd.labels),
+                                             "values": values.reshape(P, m).tolist()}
+    return out
+
+
+def _costs(built, sol):
+    """The cost terms as optimized (Pyomo's own value of each term's Expression) and J."""
+    terms = built.transcription.model.objective._ocframe_terms
+    costs = {"J": sol.objective}
+    for coef, comp in terms:
+        costs[comp.local_name] = float(pyo.value(comp))
+    if not sol.success:  # Ipopt may stop before evaluating (e.g. too few degrees of freedom): J of the point
+        costs["J"] = sol.objective = float(sum(float(c) * costs[comp.local_name] for c, comp in terms))
+    return costs
+
+
+def _check(built, sol, traj):
+    """What the Solution says of itself on its grid: the plugins' reports, every path constraint's
+    violation, the physics report, the [report] entries."""
+    ctx, model = built.ctx, built.ctx.model
     violations = {}
     for name, (spec, contrib, fams) in built.contributions.items():
         if contrib.report is not None:
@@ -112,7 +127,6 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     sol.extra["physics"] = physics_report(model, traj, list(model.actuated_names), forces, points)
     for key, spec in built.problem.report.items():
         sol.extra[key] = _reported(built, traj, key, spec)
-    return sol
 
 
 def _reported(built, traj, key, spec):

@@ -9,6 +9,7 @@ of machines produce the same files from the same tasks.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import queue
@@ -294,10 +295,8 @@ def _ignore_ctrl_c(client):
     client.register_plugin(IgnoreCtrlC())
 
 
-def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeout: float) -> Executor:
-    """An executor on the Dask scheduler at ``scheduler`` ("local": a LocalCluster of ``workers``)."""
-    import logging
-
+def _connect(scheduler, workers, tries, connect_timeout):
+    """(client, the LocalCluster or None, the scheduler's address)."""
     from distributed import Client
 
     cluster = None
@@ -318,9 +317,13 @@ def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeo
             f"--scheduler {scheduler}: cannot reach the Dask scheduler within {connect_timeout:g} s ({reason}); "
             "start one with `dask scheduler` and `dask worker ADDRESS` on each machine, check the address "
             "(tcp://HOST:8786) and the firewall, raise --connect-timeout, or use --scheduler local") from None
+    return client, cluster, address
+
+
+def _dask_notes(client, cluster, address, workers):
+    """What the sweep prints of the cluster: its workers, the dashboard, the retries."""
     notes = []
     if cluster is not None:
-        _ignore_ctrl_c(client)
         notes.append(f"Dask LocalCluster: {len(cluster.workers)} worker process(es), scheduler {address}")
     else:
         n = sum(client.nthreads().values())
@@ -339,6 +342,15 @@ def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeo
         notes.append(f"a start is tried at most {allowed + 1} times on workers that die under it")
     except Exception:  # noqa: BLE001
         pass
+    return notes
+
+
+def dask_executor(scheduler: str, workers: int | None, tries: int, connect_timeout: float) -> Executor:
+    """An executor on the Dask scheduler at ``scheduler`` ("local": a LocalCluster of ``workers``)."""
+    client, cluster, address = _connect(scheduler, workers, tries, connect_timeout)
+    if cluster is not None:
+        _ignore_ctrl_c(client)
+    notes = _dask_notes(client, cluster, address, workers)
 
     finished: queue.Queue = queue.Queue()
 

@@ -38,14 +38,15 @@ import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
 
-from ocframe.core.protocols import Option, Plugin
-from ocframe.transcription.assembly import (
+from ocframe.plugin import (
+    Option,
+    Plugin,
     Transcription,
     add_constraint_family,
     add_pointwise_variables,
     guess_trajectory,
+    interval_of,
 )
-from ocframe.transcription.spline import interval_of
 from ocframe_std import radau
 
 

@@ -22,13 +22,7 @@ import pyomo.environ as pyo
 import sympy as sp
 from numpy.polynomial import legendre as _leg
 
-from ocframe.transcription.assembly import (
-    Transcription,
-    add_constraint_family,
-    add_pointwise_variables,
-    guess_trajectory,
-)
-from ocframe.transcription.spline import interval_of
+from ocframe.plugin import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory, interval_of
 
 
 def nodes(d):

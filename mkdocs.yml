@@ -72,9 +72,11 @@ nav:
   - Gallery: gallery.md
   - Extending:
       - Plugins: plugins.md
+      - How ocframe is laid out: architecture.md
+  - Benchmarks: benchmarks.md
   - API reference:
       - ocframe: api.md
-      - ocframe.core.protocols: api-protocols.md
+      - ocframe.plugin (plugin authors): api-protocols.md
       - ocframe.transcription.assembly: api-transcription.md
       - ocframe.transcription.spline: api-spline.md
       - ocframe.model.physics: api-physics.md

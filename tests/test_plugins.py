@@ -24,7 +24,7 @@ import pytest
 
 import ocframe.core.registry as _registry
 from ocframe import OcframeError, PluginError, solve
-from ocframe.core.protocols import REQUIRED, Option, Plugin, check_options
+from ocframe.plugin import REQUIRED, Option, Plugin, check_options
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -211,7 +211,7 @@ def test_one_distribution_seen_twice_is_one_provider(monkeypatch):
 def fake_module(tmp_path, monkeypatch):
     """A module ``fake_ocframe_plugins`` on sys.path with a plugin lacking ``build``."""
     (tmp_path / "fake_ocframe_plugins.py").write_text(textwrap.dedent("""
-        from ocframe.core.protocols import Plugin
+        from ocframe.plugin import Plugin
         no_build = Plugin("no-build", "a cost that forgot build", {})
         class NoOptions:
             name, description = "no-options", "an object, not a Plugin"
@@ -357,20 +357,50 @@ def test_check_options_directly():
         check_options(plugin, {"gain": 1.0, "span": [1.0]}, "here")
 
 
-def test_standard_plugins_use_public_names_only():
-    """A third party writes any plugin -- a parameterization too -- against the public API: the
-    standard plugins import nothing from ocframe's private modules (ocframe._*)."""
+ROOT = Path(__file__).resolve().parents[1]
+PLUGIN_FILES = sorted((ROOT / "plugins" / "ocframe_std").glob("*.py")) + [
+    ROOT / "examples" / "plugin-minjerk" / "ocframe_minjerk.py"]
+
+
+def _ocframe_imports(path):
+    """Every ocframe module a file imports, as written ("ocframe", "ocframe.plugin", ...)."""
     import ast
 
-    plugdir = Path(__file__).resolve().parents[1] / "plugins" / "ocframe_std"
-    bad = []
-    for path in sorted(plugdir.glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text())):
-            mods = []
-            if isinstance(node, ast.ImportFrom) and node.module:
-                mods = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
-            elif isinstance(node, ast.Import):
-                mods = [a.name for a in node.names]
-            bad += [f"{path.name}: {m}" for m in mods if m.startswith("ocframe.") and
-                    any(part.startswith("_") for part in m.split(".")[1:])]
-    assert not bad, bad
+    mods = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            mods.append(node.module)
+        elif isinstance(node, ast.Import):
+            mods += [a.name for a in node.names]
+    return [m for m in mods if m == "ocframe" or m.startswith("ocframe.")]
+
+
+@pytest.mark.parametrize("path", PLUGIN_FILES, ids=[p.name for p in PLUGIN_FILES])
+def test_standard_plugins_use_public_names_only(path):
+    """A third party writes any plugin -- a parameterization too -- against the public API, and the
+    standard plugins and the tutorial's show it: they import from ``ocframe.plugin`` (or ``ocframe``)
+    and nothing else of ocframe, so the layers below may move."""
+    bad = [m for m in _ocframe_imports(path) if m not in ("ocframe", "ocframe.plugin")]
+    assert not bad, f"{path.name} imports {', '.join(bad)}: import these names from ocframe.plugin"
+
+
+def test_ocframe_does_not_import_its_plugin_api():
+    """ocframe.plugin only re-exports, for plugins: an internal module that imported it would tie
+    the layers to the plugin authors' names (import-linter checks only the layers below it)."""
+    users = [f"{p.relative_to(ROOT)}" for p in sorted((ROOT / "ocframe").rglob("*.py"))
+             if p.name != "plugin.py" and "ocframe.plugin" in _ocframe_imports(p)]
+    assert not users, users
+
+
+def test_plugin_api_names_exist():
+    import ocframe.plugin as api
+
+    missing = [n for n in api.__all__ if not hasattr(api, n)]
+    assert not missing, missing
+
+def test_mixed_composes_the_installed_sthenic_and_energetic():
+    """mixed declares and passes on exactly the options of the plugins the registry provides."""
+    mixed, sthenic, energetic = (_registry.load("costs", n) for n in ("mixed", "sthenic", "energetic"))
+    assert set(mixed.options) == {"alpha", "E_ref"} | set(sthenic.options) | set(energetic.options)
+    for name, opt in {**sthenic.options, **energetic.options}.items():
+        assert mixed.options[name] is opt

@@ -18,8 +18,7 @@ import pytest
 import ocframe.core.registry as _registry
 from ocframe import Solution, solve
 from ocframe.analysis.checks import run_checks
-from ocframe.analysis.pmp import elementary_max
-from ocframe.core.protocols import check_options
+from ocframe.plugin import check_options, elementary_max
 
 DATA = Path(__file__).resolve().parent / "data"
 PROBLEM = DATA / "bang_rotor.toml"
@@ -186,3 +185,26 @@ def test_ocframe_check_writes_checks_json(bang, tmp_path, capsys):
     p = subprocess.run([sys.executable, "-m", "ocframe.cli", "check", str(d)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert (d / "checks.json").exists()
+
+
+def test_cost_without_pmp_hook_is_not_applicable(bang, tmp_path):
+    """A cost that does not describe its Lagrangian (no ``pmp`` hook) gets no PMP verdict, while
+    the torque structure is still reported."""
+    sol, r = bang
+    d = sol.save(tmp_path / "bang")
+    saved = json.loads((d / "solution.json").read_text())
+    saved["cost"] = {"plugin": "minimum-time", "options": {}}
+    (d / "solution.json").write_text(json.dumps(saved))
+    plugin, opts = _checker()
+    r2 = plugin.check(Solution.load(d), opts)
+    assert r2["pmp"]["available"] is False
+    assert r2["pmp"]["reason"].startswith("not applicable: cost plugin 'minimum-time'")
+    assert r2["joints"]["x"]["pmp_agreement"] is None
+    assert r2["joints"]["x"]["switches"] == r["joints"]["x"]["switches"]
+
+
+def test_mixed_pmp_hook_mixes_its_parts():
+    mixed = _registry.load("costs", "mixed")
+    opts = check_options(mixed, {"alpha": 0.25, "E_ref": 2.0, "weights": [4.0, 8.0], "xi": [1.0, 3.0]}, "test")
+    xi, c = mixed.pmp(opts, ("a", "b"), {})
+    assert np.allclose(xi, [0.375, 1.125]) and np.allclose(c, [1.0, 2.0])

@@ -13,7 +13,7 @@ import sympy as sp
 
 import ocframe
 from ocframe import OcframeError
-from ocframe.problem.records import hinge_interpolant
+from ocframe.plugin import hinge_interpolant
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDSTAND = ROOT / "examples" / "handstand"

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.core.protocols import Contribution, Integral, Option, Plugin
+from ocframe.plugin import Contribution, Integral, Option, Plugin
 
 
 def _weights(ctx, opts):

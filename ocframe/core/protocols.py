@@ -1,14 +1,15 @@
 """The plugin contract: what ocframe hands to a plugin and what the plugin gives back.
 
 There are four entry-point groups (see ``ocframe.core.registry``). A plugin is any object -- a module
-or an instance -- with these attributes:
+or an instance -- with these attributes. Plugin authors import these names from ``ocframe.plugin``.
 
 ``ocframe.costs`` and ``ocframe.constraints``
     ``name`` (str), ``description`` (str, first line shown by ``ocframe plugins``),
     ``options`` (dict name -> ``Option``), and
     ``build(ctx: Context, options: dict) -> Contribution``, called once per problem, after the
     parameterization has laid out its time points and before the solve. ``options`` holds every
-    declared option (given or default), already checked.
+    declared option (given or default), already checked. A cost may also provide ``pmp`` (see
+    ``Plugin.pmp``): the weights of its Lagrangian, for the ``pmp-bang-off-bang`` checker.
 
 ``ocframe.parameterizations``
     ``name``, ``description``, ``options``, ``capabilities`` (a set: ``"underactuated"`` -- it
@@ -17,7 +18,7 @@ or an instance -- with these attributes:
     ``"refine"`` -- it takes ``extra_times``; ``"hold"`` -- dense-mode refinement holds each path
     constraint between its knots only near its bounds by default), and
     ``build(ctx: Context, options: dict) -> ocframe.transcription.assembly.Transcription``, built from the
-    public names of ``ocframe.transcription.assembly`` only (see docs/plugins.md).
+    names of ``ocframe.plugin`` only (see docs/plugins.md).
 
 ``ocframe.checkers``
     ``name``, ``description``, ``options``, and ``check(solution, options: dict) -> dict``
@@ -78,6 +79,13 @@ class Plugin:
     # What the plugin can do beyond its protocol, e.g. {"refine"}: a parameterization that takes
     # an ``extra_times`` option of additional path-constraint points (dense-mode refinement).
     capabilities: frozenset = frozenset()
+    # Optional, for costs: ``pmp(options, actuated, torque_limits) -> (xi, c) | None``. The
+    # maximum-principle checker cannot read a Lagrangian off compiled integrals, so a cost whose
+    # integrand is  sum_i xi_i |q_i' tau_i| + c_i tau_i^2 / 2  says so here: xi_i, c_i >= 0 per
+    # actuated joint (in the order of ``actuated``, a tuple of names), for its checked
+    # ``options`` and the solve's ``torque_limits`` {joint: (lo, hi)}. Without it, or if it
+    # returns None (not of that form for these options), the checker reports "not applicable".
+    pmp: Callable | None = None
 
 
 @dataclass

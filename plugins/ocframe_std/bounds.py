@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from ocframe.core.protocols import Contribution, Option, Plugin, PointwiseConstraint
+from ocframe.plugin import Contribution, Option, Plugin, PointwiseConstraint
 
 
 def _per_joint(ctx, opts, key, default):

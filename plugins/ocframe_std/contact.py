@@ -40,14 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.core.protocols import (
-    REQUIRED,
-    Auxiliary,
-    Contribution,
-    Option,
-    Plugin,
-    PointwiseConstraint,
-)
+from ocframe.plugin import REQUIRED, Auxiliary, Contribution, Option, Plugin, PointwiseConstraint
 
 
 def _supports(ctx, opts):
@@ -93,29 +86,7 @@ def build_contact(ctx, opts):
     gen = [0] * len(ctx.q)
     forces = []
     for name, table in spec.items():
-        if isinstance(table, str):
-            table = {"hold": table}
-        if not isinstance(table, dict):
-            raise ctx.error(f"points.{name}", f'expected a table {{ hold = "fixed" | "ground" | "normal", '
-                                              f'position = [x, y] }}, given {table!r}')
-        unknown = sorted(set(table) - {"hold", "position"})
-        if unknown:
-            raise ctx.error(f"points.{name}", f"unknown key {unknown[0]!r}; the keys are hold and position")
-        hold = table.get("hold", "fixed")
-        if hold not in _HOLDS:
-            raise ctx.error(f"points.{name}.hold", f"expected one of {', '.join(_HOLDS)}, given {hold!r}")
-        pos, vel, acc = ctx.point(name, "points")
-        if not (pos.free_symbols & set(ctx.q)):
-            raise ctx.error("points", f"point {name!r} does not move (it lies on a fixed root): a fixed "
-                                      "root's contact is the unilateral-contact plugin")
-        position = table.get("position")
-        if position is not None:
-            if hold != "fixed":
-                raise ctx.error(f"points.{name}.position", f"is for hold = \"fixed\"; hold = {hold!r} "
-                                                           "puts the point on the ground line (option height)")
-            if not (isinstance(position, list) and len(position) == 2
-                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in position)):
-                raise ctx.error(f"points.{name}.position", f"expected [x, y] in m, given {position!r}")
+        hold, position, kinematics = _point_table(ctx, name, table)
         axes = (0, 1) if hold in ("fixed", "ground") else (1,)
         target = {0: None, 1: None}
         if hold == "fixed" and position is not None:
@@ -127,7 +98,7 @@ def build_contact(ctx, opts):
         for a, s in zip(axes, f):
             F[a] = s
             labels.append(f"F_{'xy'[a]}_{name}")
-            held.append(((pos[a], vel[a], acc[a]), target[a], f"{name}.{'xy'[a]}"))
+            held.append((tuple(k[a] for k in kinematics), target[a], f"{name}.{'xy'[a]}"))
         syms += list(f)
         normals.append(F[1])
         if 0 in axes:
@@ -135,10 +106,54 @@ def build_contact(ctx, opts):
         gen = [g + e for g, e in zip(gen, ctx.generalized_force(name, F, "points"))]
         forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"],
                        **({"ground": opts["height"]} if hold in ("ground", "normal") else {})})
+    cons = _hold_rows(held, opts["rest"] == "both")
+    release = _released(ctx, opts, spec)
+    if release:
+        rel = [i for i, lab in enumerate(labels) if lab[len("F_x_"):] in release]
+        cons.append(PointwiseConstraint("release", [syms[i] for i in rel], 0.0, 0.0, at="final",
+                                        labels=[labels[i] for i in rel], unit="N"))
+    cons += _force_bounds(ctx, opts, list(spec), release, normals, tangentials)
+    cone = {"points": list(spec), "unilateral": bool(opts["unilateral"]), "friction": opts["friction"]}
+    for f in forces:  # what the physics report checks the saved forces against
+        f["cone"] = cone
+    aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
+    return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
+
+
+def _point_table(ctx, name, table):
+    """(hold, position or None, (position, velocity, acceleration) of the point) from its table."""
+    if isinstance(table, str):
+        table = {"hold": table}
+    if not isinstance(table, dict):
+        raise ctx.error(f"points.{name}", f'expected a table {{ hold = "fixed" | "ground" | "normal", '
+                                          f'position = [x, y] }}, given {table!r}')
+    unknown = sorted(set(table) - {"hold", "position"})
+    if unknown:
+        raise ctx.error(f"points.{name}", f"unknown key {unknown[0]!r}; the keys are hold and position")
+    hold = table.get("hold", "fixed")
+    if hold not in _HOLDS:
+        raise ctx.error(f"points.{name}.hold", f"expected one of {', '.join(_HOLDS)}, given {hold!r}")
+    pos, vel, acc = ctx.point(name, "points")
+    if not (pos.free_symbols & set(ctx.q)):
+        raise ctx.error("points", f"point {name!r} does not move (it lies on a fixed root): a fixed "
+                                  "root's contact is the unilateral-contact plugin")
+    position = table.get("position")
+    if position is not None:
+        if hold != "fixed":
+            raise ctx.error(f"points.{name}.position", f"is for hold = \"fixed\"; hold = {hold!r} "
+                                                       "puts the point on the ground line (option height)")
+        if not (isinstance(position, list) and len(position) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in position)):
+            raise ctx.error(f"points.{name}.position", f"expected [x, y] in m, given {position!r}")
+    return hold, position, (pos, vel, acc)
+
+
+def _hold_rows(held, both):
+    """The equalities that hold the components: at a value by its position, where they start by
+    their velocity; the acceleration at t = 0 for all."""
     given = [h for h in held if h[1] is not None]  # held at a value: its position
     free = [h for h in held if h[1] is None]  # held where it starts: its velocity
     cons = []
-    both = opts["rest"] == "both"
     if given:
         # rest = "start": the position at every point, the velocity at t = 0. rest = "both": the
         # position and the velocity at the knots (a collocation's element ends), the last one
@@ -156,14 +171,14 @@ def build_contact(ctx, opts):
                                         at="knots" if both else "initial", labels=[lab for *_, lab in given]))
     cons.append(PointwiseConstraint("acceleration0", [k[2] for k, _, _ in held], 0.0, 0.0,
                                     at="initial", labels=[lab for *_, lab in held]))
-    release = _released(ctx, opts, spec)
-    if release:
-        rel = [i for i, lab in enumerate(labels) if lab[len("F_x_"):] in release]
-        cons.append(PointwiseConstraint("release", [syms[i] for i in rel], 0.0, 0.0, at="final",
-                                        labels=[labels[i] for i in rel], unit="N"))
-    # At the release the bounds below are decided by the forces' zeros: they are left out there
+    return cons
+
+
+def _force_bounds(ctx, opts, names, release, normals, tangentials):
+    """The unilateral bounds F_y >= 0 and the friction cone, as the options ask."""
+    cons = []
+    # At the release these bounds are decided by the forces' zeros: they are left out there
     # (held twice they would make the constraints' gradients dependent).
-    names = list(spec)
     if opts["unilateral"]:
         for kept, part in ((True, [n for n in names if n not in release]), (False, [n for n in names if n in release])):
             if part:
@@ -179,11 +194,7 @@ def build_contact(ctx, opts):
         cons.append(PointwiseConstraint("friction", [fr * N - T, fr * N + T], 0.0, None, at=opts["at"],
                                         labels=["friction+", "friction-"], unit="N",
                                         except_at="final" if set(release) == set(names) else ""))
-    cone = {"points": list(spec), "unilateral": bool(opts["unilateral"]), "friction": opts["friction"]}
-    for f in forces:  # what the physics report checks the saved forces against
-        f["cone"] = cone
-    aux = [Auxiliary("force", tuple(syms), at="dynamics", labels=tuple(labels))]
-    return Contribution(constraints=cons, auxiliaries=aux, generalized_force=gen, forces=forces)
+    return cons
 
 
 contact = Plugin(

@@ -10,25 +10,32 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from ocframe.core.protocols import (
-    Auxiliary,
-    Contribution,
-    Integral,
-    Option,
-    Plugin,
-    PointwiseConstraint,
-)
+from ocframe.plugin import Auxiliary, Contribution, Integral, OcframeError, Option, Plugin, PointwiseConstraint
 
 
 def xi(ctx, opts):
+    return _xi(opts, ctx.actuated_names, ctx.error)
+
+
+def _xi(opts, actuated, error):
     v = opts["xi"]
-    n = len(ctx.tau)
+    n = len(actuated)
     if isinstance(v, float):
         return [v] * n
     if len(v) != n:
-        raise ctx.error("xi", f"expected a number or {n} numbers (one per actuated joint: "
-                              f"{', '.join(ctx.actuated_names)}), given {len(v)}")
+        raise error("xi", f"expected a number or {n} numbers (one per actuated joint: "
+                          f"{', '.join(actuated)}), given {len(v)}")
     return v
+
+
+def pmp(opts, actuated, torque_limits):
+    """xi, c = 0: the integrand is sum xi_i |q_i' tau_i| (split exactly, or smoothed: the checker
+    reads the smoothed one as the exact one it approximates)."""
+    return _xi(opts, actuated, _option_error), [0.0] * len(actuated)
+
+
+def _option_error(option, message):
+    return OcframeError(f"plugin 'energetic', option {option!r}: {message}")
 
 
 def dense_work(sol, traj, weights, actuated=None):
@@ -89,4 +96,5 @@ plugin = Plugin(
         "epsilon": Option(1.0, "smoothing of |x| in 'smooth' mode", unit="W", kind="float"),
     },
     build=build,
+    pmp=pmp,
 )

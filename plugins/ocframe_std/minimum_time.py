@@ -1,7 +1,7 @@
 """Minimum time: J_T = integral of 1 dt = T, for a problem whose duration is free."""
 from __future__ import annotations
 
-from ocframe.core.protocols import Contribution, Integral, Option, Plugin
+from ocframe.plugin import Contribution, Integral, Option, Plugin
 
 
 def build(ctx, opts):

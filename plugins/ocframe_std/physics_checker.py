@@ -1,7 +1,7 @@
 """The ``physics`` checker: equations-of-motion residual, in flight the conservation laws, in
 stance the contact forces against their cones.
 
-Recomputes :func:`ocframe.model.physics.physics_report` from the saved files (trajectory.csv on its
+Recomputes :func:`ocframe.plugin.physics_report` from the saved files (trajectory.csv on its
 own grid, the model of ``model_path`` and the contact forces that solution.json lists), so that
 it checks what was saved, not what the solver believed.
 """
@@ -9,13 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ocframe.core.protocols import Plugin
-from ocframe.model.physics import physics_report
+from ocframe.plugin import OcframeError, Plugin, load_model, physics_report
 
 
 def check(solution, options):
-    from ocframe import OcframeError, load_model
-
     path = (solution.extra or {}).get("model_path")
     if not path:
         raise OcframeError("physics: solution.json has no model_path: the model is needed")

@@ -20,9 +20,14 @@ Two independent reports per joint (see docs/pmp.md for the theory and the deriva
   (c = 0: exactly formula (18), with the corrected sign form at q_i' = 0). y is interpolated
   linearly between the collocation points; the switching function is given a relative slack
   ``tol_switch`` (the maximizer set of every y' in [y - d, y + d], d = tol_switch * (beta + |y|))
-  plus an absolute floor ``tol_y`` * max_p(|y_p| + beta_p), and tau a slack ``tol_pmp`` * span. Spline-c3 solutions get ``{"available": false}``: their
-  dynamics multipliers are only the subgradients of the cost at tau_p (no adjoint equation links
-  them), so any tau would "agree".
+  plus an absolute floor ``tol_y`` * max_p(|y_p| + beta_p), and tau a slack ``tol_pmp`` * span.
+  Spline-c3 solutions get ``{"available": false}``: their dynamics multipliers are only the
+  subgradients of the cost at tau_p (no adjoint equation links them), so any tau would "agree".
+
+  xi_e and c come from the options ``xi`` and ``zeta`` if given, else from the cost plugin's
+  ``pmp`` hook (``ocframe.plugin.Plugin.pmp``; sthenic, energetic and mixed have one), else --
+  for a solution.json that does not name its cost -- from the multipliers. A cost without the
+  hook gets ``{"available": false}``: its Lagrangian is not known to be of this form.
 """
 from __future__ import annotations
 
@@ -30,8 +35,7 @@ import math
 
 import numpy as np
 
-from ocframe.analysis.pmp import elementary_max
-from ocframe.core.protocols import Option, Plugin
+from ocframe.plugin import OcframeError, Option, Plugin, PluginError, check_options, elementary_max, load_plugin
 
 CLASSES = ("lower", "off", "upper", "interior")
 
@@ -59,7 +63,9 @@ def _torque_limits(solution, options):
 
 def _cost_weights(solution, options):
     """(xi_e, c, source): per-joint effective energetic weight and effort weight of the
-    Lagrangian l = sum xi_e |q' tau| + c tau^2 / 2, or None if unknown."""
+    Lagrangian l = sum xi_e |q' tau| + c tau^2 / 2, as the options or the cost plugin's ``pmp``
+    hook give them; None if the cost is unknown (an older solution.json); a str, the reason, if
+    the cost is known and does not describe itself so."""
     n = len(solution.joint_names)
 
     def per_joint(v):
@@ -68,47 +74,32 @@ def _cost_weights(solution, options):
     if options.get("xi") is not None:
         return per_joint(options["xi"]), per_joint(options.get("zeta") or 0.0), "options"
     spec = (getattr(solution, "extra", {}) or {}).get("cost")
-    ctx = None
     built = getattr(solution, "_built", None)
     if built is not None:
         spec = {"plugin": built.problem.cost.plugin, "options": built.problem.cost.options}
-        ctx = built.ctx
-    if isinstance(spec, dict) and "plugin" in spec:
-        w = _weights_from_spec(spec["plugin"], dict(spec.get("options", {})), ctx, solution)
-        if w is not None:
-            return per_joint(w[0]), per_joint(w[1]), f"cost plugin {spec['plugin']!r}"
-    return None
-
-
-def _weights_from_spec(plugin_name, opts, ctx, solution):
-    from ocframe import load_plugin
-    from ocframe.core.protocols import check_options
-
-    if plugin_name not in ("energetic", "sthenic", "mixed"):
+        actuated, limits = tuple(built.ctx.actuated_names), dict(built.ctx.torque_limits)
+    else:
+        actuated = tuple(getattr(solution, "actuated_names", None) or solution.joint_names)
+        limits = _torque_limits(solution, {"tau_min": -math.inf, "tau_max": math.inf})[0]
+    if not (isinstance(spec, dict) and "plugin" in spec):
         return None
-    plugin = load_plugin("costs", plugin_name)
-    opts = check_options(plugin, opts, "pmp-bang-off-bang")
-    n = len(solution.joint_names)
-    if ctx is None:
-        class _Ctx:  # what energetic.xi / sthenic.weights read
-            tau = tuple(range(n))
-            joint_names = tuple(solution.joint_names)
-            torque_limits = _torque_limits(solution, {"tau_min": -math.inf, "tau_max": math.inf})[0]
-
-            def error(self, option, message):
-                from ocframe import OcframeError
-                return OcframeError(f"pmp-bang-off-bang: cost option {option!r}: {message}")
-        ctx = _Ctx()
-    from ocframe_std import energetic, sthenic
-
-    if plugin_name == "energetic":
-        return np.asarray(energetic.xi(ctx, opts)), np.zeros(n)
-    if plugin_name == "sthenic":
-        return np.zeros(n), np.asarray(sthenic.weights(ctx, opts))
-    alpha = opts["alpha"]
-    xi = np.asarray(energetic.xi(ctx, opts)) * (1.0 - alpha) / opts["E_ref"]
-    c = alpha * np.asarray(sthenic.weights(ctx, opts)) if alpha > 0 else np.zeros(n)
-    return xi, c
+    name = spec["plugin"]
+    try:
+        plugin = load_plugin("costs", name)
+    except PluginError as exc:
+        return f"not applicable: the cost plugin cannot be asked for its Lagrangian: {exc}"
+    hook = getattr(plugin, "pmp", None)
+    form = "sum xi_i |q_i' tau_i| + c_i tau_i^2 / 2"
+    if hook is None:
+        return f"not applicable: cost plugin {name!r} does not describe its Lagrangian as {form} (no pmp hook)"
+    opts = check_options(plugin, dict(spec.get("options", {})), "pmp-bang-off-bang")
+    try:
+        w = hook(opts, actuated, limits)
+    except OcframeError as exc:
+        raise OcframeError(f"pmp-bang-off-bang: cost {name!r}: {exc}") from exc
+    if w is None:
+        return f"not applicable: cost plugin {name!r} with these options is not of the form {form}"
+    return per_joint(w[0]), per_joint(w[1]), f"cost plugin {name!r}"
 
 
 def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
@@ -158,7 +149,7 @@ def _infer_weights(solution, y, w, traj_pts, tol_abs, lo, hi):
 
 def maximizer(y, beta, c, a, b):
     """(lo, hi): maximizers of y u - beta |u| - c u^2 / 2 over [a, b] (c >= 0, beta >= 0).
-    c == 0: the dead zone / sign form of formula (18) (``ocframe.analysis.pmp.elementary_max``);
+    c == 0: the dead zone / sign form of formula (18) (``ocframe.plugin.elementary_max``);
     c > 0: the unique saturated soft threshold clip(sign(y) max(|y| - beta, 0) / c, a, b)."""
     y, beta, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (y, beta, c)))
     lo, hi = elementary_max(y, beta, a, b)
@@ -283,6 +274,8 @@ def _pmp(solution, traj, limits, opts):
                                                "for every joint (give tau_min/tau_max options)"}
     span = hi - lo
     weights = _cost_weights(solution, opts)
+    if isinstance(weights, str):
+        return {"available": False, "reason": weights}
     if weights is None:
         pts = solution.trajectory(tp)
         xi, c = _infer_weights(solution, yp, w, pts, opts["tol_off"] * span, lo, hi)

@@ -2,7 +2,7 @@
 and ``ground-clearance`` (points at y >= 0 along the path)."""
 from __future__ import annotations
 
-from ocframe.core.protocols import Contribution, Option, Plugin, PointwiseConstraint
+from ocframe.plugin import Contribution, Option, Plugin, PointwiseConstraint
 
 _COORD = {"x": (0,), "y": (1,), "both": (0, 1)}
 

@@ -18,21 +18,47 @@ import numpy as np
 import pyomo.environ as pyo
 from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 
-import ocframe.transcription.spline as _spline
-from ocframe.core.protocols import Option, Plugin
-from ocframe.transcription.assembly import (
-    Transcription,
-    add_pointwise_variables,
-    guess_trajectory,
-)
+from ocframe.plugin import Option, Plugin, Transcription, add_pointwise_variables, guess_trajectory, spline
 
 
 def build(ctx, opts):
     N, T, n = opts["N"], ctx.duration, len(ctx.q)
     if N < 1:
         raise ctx.error("N", f"expected a number of subintervals >= 1, given {N}")
-    knots = _spline.knots(N, T)
-    tq, wq = _spline.gauss_legendre(N, T, opts["quadrature"])
+    knots = spline.knots(N, T)
+    times, sets, weights = _time_points(ctx, opts, knots)
+    P = len(times)
+    m = pyo.ConcreteModel(name="spline-c3")
+    basis, to_x, d4 = _spline_variables(m, opts, N, T, n, times, knots)
+    add_pointwise_variables(m, P, ctx, names=("tau",))
+    _add_expressions(m, basis, n, P)
+    _set_guess(m, ctx, N, T, basis, to_x, d4)
+    nb = to_x.shape[1]
+
+    def parameters():
+        """The paper's X (N + 3, n) of the current solution."""
+        C = np.array([[pyo.value(m.coef[j, k]) for j in range(n)] for k in range(nb)])
+        return to_x @ C
+
+    def sample(t):
+        t = np.clip(np.asarray(t, float), 0.0, T)
+        X = parameters()
+        q, qd, qdd, qddd = (spline.basis(N, T, t, d) @ X for d in range(4))
+        return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd), "qddd": qddd}
+
+    info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
+            "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
+            "n_parameters": n * (N + 3), "variables": opts["variables"], "n_points": P}
+    tr = Transcription(m, times, sets, weights, sample, knots, info)
+    tr.parameters = parameters
+    return tr
+
+
+def _time_points(ctx, opts, knots):
+    """(times, sets, weights): the knots, the Gauss points and in dense mode the extra constraint
+    points, in time order; the named point sets; the quadrature weights (zero off the Gauss points)."""
+    N, T = opts["N"], ctx.duration
+    tq, wq = spline.gauss_legendre(N, T, opts["quadrature"])
     extra = np.zeros(0)
     if opts["mode"] == "dense" and opts["dense_points"] > 0:
         k = opts["dense_points"]
@@ -63,16 +89,22 @@ def build(ctx, opts):
         "all": all_pts,
         "dynamics": all_pts,
     }
+    return times, sets, weights
 
-    m = pyo.ConcreteModel(name="spline-c3")
+
+def _spline_variables(m, opts, N, T, n, times, knots):
+    """Adds ``coef`` (and in the B-spline basis ``cubic_end``) to m; returns the basis values and
+    derivatives 0..3 at the times (each (P, nb)), the map from coefficients to X (N + 3, nb) and
+    the 4th derivative on the last piece (None in the paper's basis)."""
     K = N + 3
     # Pyomo's variables span the paper's spline space in one of two bases (same functions, same
     # optimum): "paper" -- X itself, whose every parameter moves the whole curve; "bspline" -- the
     # N + 4 quartic B-spline coefficients per joint with one linear condition (the last piece is
     # cubic), each moving at most 5 pieces, so the KKT matrix stays banded.
+    d4 = None
     if opts["variables"] == "paper":
         nb = K
-        basis = [_spline.basis(N, T, times, d) for d in range(4)]
+        basis = [spline.basis(N, T, times, d) for d in range(4)]
         to_x = np.eye(K)
     else:
         bs = _bspline(N, T)
@@ -85,7 +117,12 @@ def build(ctx, opts):
         d4 = bs.derivative(4)(T - 0.5 * T / N)  # 4th derivative on the last piece
         m.cubic_end = pyo.Constraint(range(n), rule=lambda _, j: sum(
             float(d4[k]) * m.coef[j, k] for k in np.nonzero(np.abs(d4) > 1e-12 * np.abs(d4).max())[0]) == 0)
-    add_pointwise_variables(m, P, ctx, names=("tau",))
+    return basis, to_x, d4
+
+
+def _add_expressions(m, basis, n, P):
+    """q, qd, qdd, qddd [p, j] as Pyomo Expressions, linear in the coefficients alive at p."""
+    nb = basis[0].shape[1]
     coef = [[m.coef[j, k] for k in range(nb)] for j in range(n)]
     for d, name in enumerate(("q", "qd", "qdd", "qddd")):
         Bd = basis[d]
@@ -99,13 +136,16 @@ def build(ctx, opts):
 
         m.add_component(name, pyo.Expression(range(P), range(n), rule=rule))
 
-    # Initial guess: the spline that best fits the guessed q(t), then tau by inverse dynamics.
+
+def _set_guess(m, ctx, N, T, basis, to_x, d4):
+    """Initial guess: the spline that best fits the guessed q(t), then tau by inverse dynamics."""
+    n, nb, P = len(ctx.q), to_x.shape[1], basis[0].shape[0]
     f = guess_trajectory(ctx)
     tg = np.linspace(0.0, T, 20 * N + 1)
-    X0 = _spline.fit(N, T, tg, f(tg)[0])  # (K, n)
+    X0 = spline.fit(N, T, tg, f(tg)[0])  # (K, n)
     # Coefficients with to_x @ c = X0 (exact: both bases span the same space).
-    C0 = np.linalg.lstsq(np.vstack([to_x, d4[None, :]]) if opts["variables"] == "bspline" else to_x,
-                         np.vstack([X0, np.zeros((1, n))]) if opts["variables"] == "bspline" else X0,
+    C0 = np.linalg.lstsq(np.vstack([to_x, d4[None, :]]) if d4 is not None else to_x,
+                         np.vstack([X0, np.zeros((1, n))]) if d4 is not None else X0,
                          rcond=None)[0]
     for j in range(n):
         for k in range(nb):
@@ -116,30 +156,12 @@ def build(ctx, opts):
         for j in range(n):
             m.tau[p, j].set_value(float(tau[p, j]))
 
-    def parameters():
-        """The paper's X (N + 3, n) of the current solution."""
-        C = np.array([[pyo.value(m.coef[j, k]) for j in range(n)] for k in range(nb)])
-        return to_x @ C
-
-    def sample(t):
-        t = np.clip(np.asarray(t, float), 0.0, T)
-        X = parameters()
-        q, qd, qdd, qddd = (_spline.basis(N, T, t, d) @ X for d in range(4))
-        return {"q": q, "qd": qd, "qdd": qdd, "tau": ctx.model.inverse_dynamics(q, qd, qdd), "qddd": qddd}
-
-    info = {"plugin": "spline-c3", "N": N, "mode": opts["mode"], "quadrature": opts["quadrature"],
-            "dense_points": opts["dense_points"] if opts["mode"] == "dense" else 0,
-            "n_parameters": n * K, "variables": opts["variables"], "n_points": P}
-    tr = Transcription(m, times, sets, weights, sample, knots, info)
-    tr.parameters = parameters
-    return tr
-
 
 def _bspline(N, T):
     """The N + 4 quartic B-splines on N equal pieces (C3 at the inner knots), as one vector BSpline."""
     from scipy.interpolate import BSpline
 
-    k = _spline.knots(N, T)
+    k = spline.knots(N, T)
     t = np.concatenate([[0.0] * 4, k, [T] * 4])
     return BSpline(t, np.eye(len(t) - 5), 4)
 

@@ -2,7 +2,7 @@
 accelerations fixed per joint, or bounded. Omitted quantities are free."""
 from __future__ import annotations
 
-from ocframe.core.protocols import Contribution, Option, Plugin, PointwiseConstraint
+from ocframe.plugin import Contribution, Option, Plugin, PointwiseConstraint
 
 
 def _build(at):

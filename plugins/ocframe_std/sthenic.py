@@ -1,25 +1,28 @@
 """Sthenic (effort) cost, the paper's (8): J_s = 1/2 integral of sum_i zeta_i tau_i^2 dt."""
 from __future__ import annotations
 
-from ocframe.core.protocols import Contribution, Integral, Option, Plugin
+from ocframe.plugin import Contribution, Integral, OcframeError, Option, Plugin
 
 
 def weights(ctx, opts):
     """zeta_i: given per joint, or normalized, zeta_i = S / taubar_i^2, taubar_i = max(|tau_min|, tau_max)."""
-    n = len(ctx.tau)
+    return _zeta(opts, ctx.actuated_names, ctx.torque_limits, ctx.error)
+
+
+def _zeta(opts, actuated, torque_limits, error):
+    n = len(actuated)
     w = opts["weights"]
     if w == "normalized":
-        if not ctx.torque_limits:
-            raise ctx.error("weights", "'normalized' needs torque limits: add a torque-bounds constraint "
-                                       "with lower and upper per joint, or give the weights as numbers")
-        return [opts["S"] / max(abs(ctx.torque_limits[j][0]), abs(ctx.torque_limits[j][1])) ** 2
-                for j in ctx.actuated_names]
+        if not torque_limits:
+            raise error("weights", "'normalized' needs torque limits: add a torque-bounds constraint "
+                                   "with lower and upper per joint, or give the weights as numbers")
+        return [opts["S"] / max(abs(torque_limits[j][0]), abs(torque_limits[j][1])) ** 2 for j in actuated]
     if isinstance(w, (int, float)) and not isinstance(w, bool):
         return [float(w)] * n
     if isinstance(w, list) and len(w) == n and all(isinstance(v, (int, float)) for v in w):
         return [float(v) for v in w]
-    raise ctx.error("weights", f"expected \"normalized\", a number, or {n} numbers (one per actuated joint: "
-                               f"{', '.join(ctx.actuated_names)}), given {w!r}")
+    raise error("weights", f"expected \"normalized\", a number, or {n} numbers (one per actuated joint: "
+                           f"{', '.join(actuated)}), given {w!r}")
 
 
 def integrand(ctx, opts):
@@ -28,6 +31,15 @@ def integrand(ctx, opts):
 
 def build(ctx, opts):
     return Contribution(terms=[Integral("J_s", integrand(ctx, opts))])
+
+
+def pmp(opts, actuated, torque_limits):
+    """xi = 0, c = zeta: the integrand is sum zeta_i tau_i^2 / 2."""
+    return [0.0] * len(actuated), _zeta(opts, actuated, torque_limits, _option_error)
+
+
+def _option_error(option, message):
+    return OcframeError(f"plugin 'sthenic', option {option!r}: {message}")
 
 
 plugin = Plugin(
@@ -39,4 +51,5 @@ plugin = Plugin(
         "S": Option(20.0, "scale of the normalized weights", unit="1/s", kind="float"),
     },
     build=build,
+    pmp=pmp,
 )

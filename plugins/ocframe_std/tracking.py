@@ -22,16 +22,18 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ocframe import OcframeError, load_plugin
-from ocframe.core.protocols import (
+from ocframe.plugin import (
     REQUIRED,
     Contribution,
     Integral,
+    OcframeError,
     Option,
     Plugin,
     check_options,
+    hinge_interpolant,
+    load_plugin,
+    read_record,
 )
-from ocframe.problem.records import hinge_interpolant, read_record
 
 
 def _quantities(ctx, columns, where):

@@ -161,7 +161,7 @@ def test_a_row_held_twice_is_held_once_by_its_tighter_bounds(scheme):
     same point is left out there (the range's own rows too at t = 0 and T, where x = 0 is held);
     the third contains neither and stays. So the first range holds x <= 1/9 once, its multipliers carry the whole bound (the others' are 0 where left out), and J is
     that of the problem with the first range alone (4, Bryson and Ho)."""
-    from ocframe.problem.files import load_problem
+    from ocframe import load_problem
     from ocframe.problem.problem import PluginSpec
 
     def problem(extra):

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import ocframe.core.registry as _registry
-from ocframe import Solution, solve
+from ocframe import Solution, load_problem, solve
 from ocframe.analysis.checks import run_checks
 from ocframe.plugin import check_options, elementary_max
 
@@ -46,8 +46,6 @@ def bang():
     # The bounds held at the collocation points only (dense mode, not refined): refined, they hold
     # along the elements' quadratic interpolant of tau too, which cannot jump, and each switch
     # becomes a short interior arc (measured: 0.031 s, about one element) that the checker counts.
-    from ocframe.problem.files import load_problem
-
     p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
     p.solver["refine"] = 0
     sol = solve(p)

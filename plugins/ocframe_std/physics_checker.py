@@ -1,5 +1,5 @@
 """The ``physics`` checker: equations-of-motion residual, in flight the conservation laws, in
-stance the contact forces against their cones.
+stance the contact forces against their cones and how much they ring.
 
 Recomputes :func:`ocframe.plugin.physics_report` from the saved files (trajectory.csv on its
 own grid, the model of ``model_path`` and the contact forces that solution.json lists), so that
@@ -20,8 +20,10 @@ def check(solution, options):
     saved = getattr(solution, "_saved", None)
     t = np.asarray(saved["t"] if saved is not None else solution.grid(), float)
     traj = solution.trajectory(t)
-    return physics_report(model, traj, list(solution.actuated_names),
-                          (solution.extra or {}).get("contact_forces", []) or [])
+    extra = solution.extra or {}
+    # the forces at the parameterization's own points, which solution.json keeps for the ringing figure
+    return physics_report(model, traj, list(solution.actuated_names), extra.get("contact_forces", []) or [],
+                          extra.get("point_forces"))
 
 
 plugin = Plugin(

@@ -47,7 +47,7 @@ def _torque_limits(solution, options):
     names = list(getattr(solution, "actuated_names", None) or solution.joint_names)
     found = getattr(solution, "torque_limits", None) or (getattr(solution, "extra", {}) or {}).get("torque_limits")
     if not found:
-        built = getattr(solution, "_built", None)
+        built = getattr(solution, "built", None)
         found = dict(built.ctx.torque_limits) if built is not None else {}
     out, source = {}, "solution"
     for k, j in enumerate(names):
@@ -74,7 +74,7 @@ def _cost_weights(solution, options):
     if options.get("xi") is not None:
         return per_joint(options["xi"]), per_joint(options.get("zeta") or 0.0), "options"
     spec = (getattr(solution, "extra", {}) or {}).get("cost")
-    built = getattr(solution, "_built", None)
+    built = getattr(solution, "built", None)
     if built is not None:
         spec = {"plugin": built.problem.cost.plugin, "options": built.problem.cost.options}
         actuated, limits = tuple(built.ctx.actuated_names), dict(built.ctx.torque_limits)

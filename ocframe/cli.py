@@ -77,8 +77,13 @@ def _print_solution(sol, out):
         _print_body(sol, "")
     mesh = sol.extra.get("mesh_refinement")
     if mesh:
+        target = sol.extra.get("mesh_target", {})
+        verdict = ("" if not target else f" (target {target['residual_tol']:.3g}: "
+                   + ("reached" if target["reached"] else f"NOT reached in {target['rounds']} rounds; raise "
+                      "[solver] mesh_rounds or N") + ")")
         print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
-              f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}")
+              f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}"
+              + verdict)
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
     print(f"written to {out}/")
@@ -328,17 +333,70 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Set (to anything but "" or "0"), a failure that is not an OcframeError shows its traceback.
+DEBUG_ENV = "OCFRAME_DEBUG"
+
+
+def _subject(args):
+    """The file a command works on, as its errors name it."""
+    for key in ("problem", "sweep", "dir", "file"):
+        value = getattr(args, key, None)
+        if value:
+            return Path(value).name
+    return main_problem().name if getattr(args, "cmd", None) == "solve" else None
+
+
+def _origin(exc):
+    """The innermost frame of ocframe or a plugin that the exception passed through: where it failed."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if "site-packages" not in f.filename
+              and "/lib/python" not in f.filename]
+    if not frames:
+        return "a library"
+    f = frames[-1]
+    return f"{Path(f.filename).name}:{f.lineno} ({f.name})"
+
+
+def _one_line(text):
+    return " ".join(str(text).split())
+
+
 def main(argv=None):
+    import logging
+    import os
+
     p = build_parser()
     args = p.parse_args(argv)
+    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    subject = _subject(args)
+    # Pyomo logs a failing rule as an ERROR of several lines before it raises: the exception is
+    # what gets reported, in one line.
+    pyomo_log = logging.getLogger("pyomo.core")
+    level = pyomo_log.level
+    if not debug:
+        pyomo_log.setLevel(logging.CRITICAL)
     try:
         return args.fn(args) or 0
     except OcframeError as exc:
-        print(f"ocframe: error: {exc}", file=sys.stderr)
+        msg = _one_line(exc)
+        if subject and subject not in msg:
+            msg = f"{subject}: {msg}"
+        print(f"ocframe: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ocframe: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a failure ocframe did not foresee: a bug, but the user's input is what set it off
+        if debug:
+            raise
+        print(f"ocframe: error: {subject + ': ' if subject else ''}{args.cmd} failed in {_origin(exc)}: "
+              f"{type(exc).__name__}: {_one_line(exc)[:300]}; this input is not handled by ocframe (a bug): "
+              f"check the file against docs/problems.md, and rerun with {DEBUG_ENV}=1 for the traceback to "
+              "report", file=sys.stderr)
+        return 2
+    finally:
+        pyomo_log.setLevel(level)
 
 
 if __name__ == "__main__":

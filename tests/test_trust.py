@@ -165,3 +165,24 @@ def test_mesh_refinement_needs_a_mesh(tmp_path):
     with pytest.raises(OcframeError, match=r"double_integrator\.toml: \[solver\] residual_tol: spline-c3 has no "
                                            r"mesh to refine; use plugin = \"collocation\""):
         solve(p)
+
+
+def test_mesh_refinement_to_one_percent_of_the_body_weight_says_what_it_reached():
+    """residual_tol = "auto": the tolerance is 1 % of the body weight (m g, in N or N m), and
+    solution.json says whether the last round reached it, with no round allowed as with the
+    default four, which reach it here."""
+    from ocframe import load_model, load_problem
+
+    p = load_problem(DATA / "passive_swing.toml", {"N": 2})
+    model = load_model(p.model_path)
+    target = 0.01 * model.total_mass * model.gravity
+    p.solver.update(residual_tol="auto", mesh_rounds=0)
+    short = solve(p)
+    assert short.extra["mesh_target"] == {"residual_tol": pytest.approx(target), "rounds": 0,
+                                          "reached": short.extra["mesh_refinement"][-1]["max_residual"] <= target}
+    p.solver.update(mesh_rounds=4)
+    sol = solve(p)
+    assert sol.extra["mesh_target"]["reached"] and sol.extra["physics"]["eom_residual"]["max"] <= target
+    p.solver["residual_tol"] = "sometimes"
+    with pytest.raises(OcframeError, match=r"residual_tol: expected a positive residual in N m, \"auto\""):
+        solve(p)

@@ -178,6 +178,9 @@ def refine_mesh(stage, sol, progress):
     tol = residual_tol(stage.solver, stage.name, stage.problems)
     if tol is None:
         return sol
+    if tol == "auto":
+        model = stage.parts(sol)[0].built.ctx.model
+        tol = AUTO_RESIDUAL * model.total_mass * model.gravity
     rounds = int(stage.solver.get("mesh_rounds", 4))
     history = []
     for k in range(rounds + 1):
@@ -198,6 +201,8 @@ def refine_mesh(stage, sol, progress):
         new = refine_dense(stage, stage.solve(sol, warm=False), progress)
         sol = stage.continued(new, sol)
     sol.extra["mesh_refinement"] = history
+    sol.extra["mesh_target"] = {"residual_tol": tol, "reached": history[-1]["max_residual"] <= tol,
+                                "rounds": len(history) - 1}
     return sol
 
 
@@ -213,21 +218,28 @@ def element_residuals(sol):
     return out
 
 
+#: ``[solver] residual_tol = "auto"``: the equations-of-motion residual a mesh is refined to, as a
+#: fraction of the body weight (rows in N; rows in N m: of the body weight times 1 m).
+AUTO_RESIDUAL = 0.01
+
+
 def residual_tol(solver, name, problems):
-    """``[solver] residual_tol`` (N m) checked, or None; every problem's parameterization must have a
-    mesh to refine."""
+    """``[solver] residual_tol`` checked: None (no mesh refinement), a residual in N (N m for the
+    rotational rows), or "auto" (AUTO_RESIDUAL of the body weight, resolved by refine_mesh); every
+    problem's parameterization must have a mesh to refine."""
     tol = solver.get("residual_tol")
-    if tol is None:
+    if tol is None or tol == "off":
         return None
     where = f"{name}: [solver] residual_tol"
-    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
-        raise OcframeError(f"{where}: expected a positive residual in N m, given {tol!r}")
+    if tol != "auto" and (not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0):
+        raise OcframeError(f"{where}: expected a positive residual in N m, \"auto\" (1 % of the body weight) "
+                           f"or \"off\", given {tol!r}")
     for problem in problems:
         plugin = _registry.load("parameterizations", problem.parameterization.plugin)
         if "mesh" not in getattr(plugin, "options", {}):
             raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
                                "use plugin = \"collocation\" or remove residual_tol")
-    return float(tol)
+    return tol if tol == "auto" else float(tol)
 
 
 def lay_out_mesh_round(problem, sol, bad):

@@ -56,6 +56,7 @@ nav:
       - Command line: cli.md
       - Model files: models.md
       - Problem files: problems.md
+      - Collocation schemes: collocation.md
       - Parameter sweeps: sweeps.md
       - Posing a new skill: skills.md
       - Multi-phase skills: phases.md

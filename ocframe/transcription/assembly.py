@@ -319,6 +319,50 @@ def drop_repeated_rows(tr: Transcription, placed):
             drop_rows(tr.model.find_component(fd.qualified_name), keep[id(fd)])
 
 
+def hold_equal_torques(ctx: Context, tr: Transcription, placed):
+    """A joint whose torque bounds are equal (lower = upper = c) along the whole path, the way a
+    joint was made passive before models said ``passive = true``, gets its torque fixed at c at
+    every point instead of the rows tau = c. Held as rows, the equalities were fine at the knots,
+    but dense mode holds path rows at points between them too, where the torque is an interpolant
+    of the torques at the points: more equalities than that torque's variables (Ipopt: "too few
+    degrees of freedom"). Fixed, they leave the NLP (as ocframe's other fixed variables do).
+    Returns [(joint name, c)], the joints so treated; their rows in any family are dropped."""
+    tau = tr.model.component("tau")
+    if tau is None:
+        return []
+    held = {}
+    for c, fd in placed:
+        if c.at not in ("path", "all"):
+            continue
+        keep = fd.existing()
+        for r, e in enumerate(as_rows(c.exprs)):
+            if e not in ctx.tau or not keep[:, r].any():
+                continue
+            lo, up = fd.lower[keep[:, r], r], fd.upper[keep[:, r], r]
+            if np.isfinite(lo[0]) and np.all(lo == lo[0]) and np.all(up == lo[0]):
+                held.setdefault(e, float(lo[0]))
+    if not held:
+        return []
+    for e, value in held.items():
+        a = ctx.tau.index(e)
+        for (p, k), v in tau.items():
+            if k == a:
+                v.fix(value)
+    for c, fd in placed:
+        keep = fd.existing()
+        rows = [r for r, e in enumerate(as_rows(c.exprs)) if e in held and keep[:, r].any()]
+        for r in rows:
+            value = held[as_rows(c.exprs)[r]]
+            if np.any(fd.lower[keep[:, r], r] > value) or np.any(fd.upper[keep[:, r], r] < value):
+                raise OcframeError(
+                    f"{ctx.actuated_names[ctx.tau.index(as_rows(c.exprs)[r])]}: torque bounds lower = upper = "
+                    f"{value:g} N m and a constraint {c.name!r} that excludes {value:g}; remove one")
+            keep[:, r] = False
+        if rows:
+            drop_rows(tr.model.find_component(fd.qualified_name), keep)
+    return [(ctx.actuated_names[ctx.tau.index(e)], v) for e, v in held.items()]
+
+
 def rows_as_variable_bounds(tr: Transcription, placed):
     """A row that is one variable between constant bounds (a torque bound where tau is a variable
     of the point) becomes that variable's bounds: Ipopt holds a bound by its barrier term alone,

@@ -24,6 +24,7 @@ from ocframe.transcription.assembly import (
     drop_repeated_rows,
     drop_unread_torques,
     drop_unused_jerk,
+    hold_equal_torques,
     rows_as_variable_bounds,
     set_objective,
     set_scaling,
@@ -97,6 +98,7 @@ def build(problem: Problem, guess=None) -> Built:
         contributions[name] = (cspec, contrib, fams)
     placed = [(c, fd) for _, contrib, fams in contributions.values() for c, fd in zip(contrib.constraints, fams)]
     drop_repeated_rows(tr, placed)
+    _say_passive(contributions, hold_equal_torques(ctx, tr, placed))
     rows_as_variable_bounds(tr, placed)
     if forces:
         add_dynamics(ctx, tr, forces, force_symbols)
@@ -113,6 +115,25 @@ def build(problem: Problem, guess=None) -> Built:
         add_dynamics(ctx, tr, points=drop_unread_torques(ctx, tr))
     set_scaling(tr, ctx)
     return Built(problem, ctx, tr, contributions, time.perf_counter() - t0)
+
+
+def _say_passive(contributions, held):
+    """The summary's line for joints made passive by equal torque bounds (hold_equal_torques)."""
+    if not held:
+        return
+    text = ", ".join(f"{j} (torque {v:g} N m)" for j, v in held)
+    line = (f"torque bounds lower = upper on {text}: {'that joint is' if len(held) == 1 else 'those joints are'} "
+            "treated as passive, the torque fixed at that value (passive = true in the model file says so "
+            "directly)")
+    contrib = next(contrib for _, contrib, _ in contributions.values())
+    before = contrib.report
+
+    def report(sol, traj):
+        out = dict(before(sol, traj) or {}) if before is not None else {}
+        out["warning:passive_by_bounds"] = line
+        return out
+
+    contrib.report = report
 
 
 def time_scale(built):

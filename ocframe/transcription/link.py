@@ -84,7 +84,11 @@ def _link(pp, root, before, after, k):
         block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
         # The torques too: an actuator does not jump because a contact ends or starts, and so a
         # problem cut into phases at any time is the same problem (tests/test_phases.py).
-        block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: ma.tau[first, a] - mb.tau[last, a] == 0)
+        # Both sides fixed (a joint made passive by equal torque bounds, hold_equal_torques): a row
+        # without a variable, which Ipopt would see as a zero row of its Jacobian.
+        block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: (
+            pyo.Constraint.Skip if getattr(ma.tau[first, a], "fixed", False) and getattr(mb.tau[last, a], "fixed", False)
+            else ma.tau[first, a] - mb.tau[last, a] == 0))
         return {}
     ctx = after.ctx
     points = [f for _, contrib, _ in after.contributions.values() for f in contrib.forces]

@@ -1,4 +1,4 @@
-"""The fixes the regression corpus (corpus/) found, each on its own: equal torque bounds make the joint passive (and the summary says so)."""
+"""The fixes the regression corpus (corpus/) found, each on its own: equal torque bounds make the joint passive (and the summary says so), fixed phases that add up to the total duration."""
 from __future__ import annotations
 
 import types
@@ -36,3 +36,16 @@ def test_equal_torque_bounds_say_so_in_the_summary(tmp_path, capsys):
     rc, out = _solve_cli(corpus.CORPUS / "swing-equal-torque-bounds.toml", tmp_path, capsys)
     assert rc == 0
     assert "WARNING: torque bounds lower = upper on shoulder (torque 0 N m)" in out.out
+
+
+# ---- fixed phases and a total duration ------------------------------------------------------------------
+def test_total_duration_equal_to_fixed_phases():
+    sol = solve(corpus.CORPUS / "total-duration-sum.toml")
+    assert sol.success and sol.objective == pytest.approx(6.0, rel=1e-8)
+
+
+def test_total_duration_not_the_fixed_phases_sum(tmp_path):
+    bad = tmp_path / "p.toml"
+    bad.write_text(f'extends = "{corpus.CORPUS / "total-duration-sum.toml"}"\nduration = 1.0001\n')
+    with pytest.raises(Exception, match=r"p.toml: duration: the phases' fixed durations add up to 1 s"):
+        load_problem(bad)

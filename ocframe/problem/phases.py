@@ -139,6 +139,8 @@ def load_phases(path: Path, data: dict, params: dict) -> PhasedProblem:
     if "duration" in data:
         total = duration_spec(resolve(data["duration"], params, f"{name}: duration"), name)
         _check_total(name, phases, total)
+        if all(ph.problem.duration_bounds is None for ph in phases):
+            total = None  # fixed phases that add up to it decide the total: nothing left to hold
     return PhasedProblem(path=path, name=data.get("name", path.stem), parameters=params, phases=phases,
                          solver=resolve(data.get("solver", {}), params, f"{name}: [solver]"), total=total)
 
@@ -149,6 +151,11 @@ def _check_total(name, phases, total):
     hi = sum((ph.problem.duration_bounds or (ph.problem.duration,) * 2)[1] for ph in phases)
     guess, bounds = total
     tlo, thi = bounds or (guess, guess)
+    if lo == hi and not tlo * (1 - 1e-12) <= lo <= thi * (1 + 1e-12):
+        raise OcframeError(
+            f"{name}: duration: the phases' fixed durations add up to {lo:g} s, not the total of "
+            f"{guess if bounds is None else f'[{tlo:g}, {thi:g}]'} s; make them add up to it, or leave out the "
+            "top-level duration (the phases' sum is the total)")
     if lo > thi * (1 + 1e-12) or hi < tlo * (1 - 1e-12):
         raise OcframeError(
             f"{name}: duration: the phases' durations add up to between {lo:g} and {hi:g} s, which cannot "

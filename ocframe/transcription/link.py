@@ -173,6 +173,10 @@ def _total_duration(pp, root, builts):
     guess, bounds = pp.total
     parts = [b.transcription.duration_var if b.transcription.duration_var is not None else b.ctx.duration
              for b in builts]
+    if all(b.transcription.duration_var is None for b in builts):
+        # Fixed phases: their sum is a number, checked against the total when the file was read
+        # (ocframe.problem.phases), and Pyomo refuses a constraint without a variable.
+        return
     if bounds is None:
         root.total_duration = pyo.Constraint(expr=sum(parts) == guess)
     else:

@@ -1,4 +1,4 @@
-"""The fixes the regression corpus (corpus/) found, each on its own: equal torque bounds make the joint passive (and the summary says so), fixed phases that add up to the total duration."""
+"""The fixes the regression corpus (corpus/) found, each on its own: equal torque bounds make the joint passive (and the summary says so), fixed phases that add up to the total duration, a guess from a solution of another model of the same body."""
 from __future__ import annotations
 
 import types
@@ -49,3 +49,28 @@ def test_total_duration_not_the_fixed_phases_sum(tmp_path):
     bad.write_text(f'extends = "{corpus.CORPUS / "total-duration-sum.toml"}"\nduration = 1.0001\n')
     with pytest.raises(Exception, match=r"p.toml: duration: the phases' fixed durations add up to 1 s"):
         load_problem(bad)
+
+
+# ---- a guess from another model of the same body ---------------------------------------------------------
+def test_guess_across_fixed_and_floating_roots(tmp_path):
+    fixed = solve(corpus.CORPUS / "handstand-collocation.toml")
+    floating = solve(corpus.CORPUS / "handstand-floating.toml")
+    fixed.save(tmp_path / "fixed")
+    floating.save(tmp_path / "floating")
+    one = solve(corpus.CORPUS / "handstand-floating-from-fixed.toml", overrides={"start": str(tmp_path / "fixed")})
+    other = solve(corpus.CORPUS / "handstand-fixed-from-floating.toml", overrides={"start": str(tmp_path / "floating")})
+    # The fixed-root optimum is a point of the floating problem (its root held where the fixed one is)...
+    assert one.success and one.objective == pytest.approx(fixed.objective, rel=1e-6)
+    assert one.iterations < 30
+    # ...and the floating one's joints a start of the fixed problem that reaches it.
+    assert other.success and other.objective == pytest.approx(floating.objective, rel=1e-6)
+
+
+def test_guess_from_other_model_lacking_coordinates(tmp_path):
+    """A coordinate the solution lacks and cannot be placed by kinematics needs the file's postures."""
+    sol = solve(ROOT / "tests" / "data" / "double_integrator.toml")
+    sol.save(tmp_path / "rotor")
+    p = tmp_path / "p.toml"
+    p.write_text(f'extends = "{corpus.CORPUS / "swing-up-equal-range.toml"}"\n[guess]\nfrom = "rotor"\n')
+    with pytest.raises(Exception, match=r"\[guess\] from rotor: .* shoulder, elbow are not in it.*give \[guess\] initial"):
+        solve(p)

@@ -73,6 +73,7 @@ def build(problem: Problem, guess=None) -> Built:
     ctx = Context(model, problem.duration, parameters=problem.parameters,
                   duration_bounds=problem.duration_bounds)
     ctx.guess = guess if guess is not None else problem.guess
+    ctx.file_guess = problem.guess  # what a guess solution lacks (another model's) comes from it
     ctx.problem_dir = problem.path.parent
     _call(lambda c, _: guess_trajectory(c), ctx, None, problem.path.name)  # bad [guess]: before anything
     spec = problem.parameterization

@@ -1,7 +1,16 @@
-"""The fixes the regression corpus (corpus/) found, each on its own: equal torque bounds make the joint passive (and the summary says so), fixed phases that add up to the total duration, a guess from a solution of another model of the same body."""
+"""The quick part of the regression corpus (corpus/, benchmarks/corpus.py): each quick problem file
+reaches the J of corpus/expected.toml within its tolerance and in at most twice its iteration
+budget, and every bad file is refused by the CLI in one line naming the file (exit status 2, no
+traceback). Run in this process through ocframe.cli.main, as `ocframe solve FILE` would.
+
+Also the fixes the corpus found, each on its own: equal torque bounds make the joint passive (and
+the summary says so), fixed phases that add up to the total duration, a guess from a solution of
+another model of the same body, and no traceback for an input ocframe did not foresee."""
 from __future__ import annotations
 
-import types
+import importlib.util
+import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,12 +19,44 @@ from ocframe import load_problem, solve
 from ocframe.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-corpus = types.SimpleNamespace(CORPUS=ROOT / "corpus")
+_spec = importlib.util.spec_from_file_location("corpus_runner", ROOT / "benchmarks" / "corpus.py")
+corpus = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = corpus  # its dataclasses look their module up
+_spec.loader.exec_module(corpus)
+CASES = corpus.load_cases()
+QUICK = [c for c in CASES if c.kind == "solve" and c.quick and not c.needs]
+BAD = [c for c in CASES if c.kind == "bad"]
 
 
 def _solve_cli(path, out, capsys, *extra):
     rc = main(["solve", str(path), "--no-plots", "--out", str(out), *extra])
     return rc, capsys.readouterr()
+
+
+@pytest.mark.parametrize("case", QUICK, ids=lambda c: c.file)
+def test_quick_case(case, tmp_path, capsys):
+    rc, _ = _solve_cli(corpus.CORPUS / case.file, tmp_path, capsys)
+    d = json.loads((tmp_path / "solution.json").read_text())
+    res = corpus._judge_solve(corpus.Result(case, "optimal" if d["success"] else f"ipopt {d['status']}",
+                                            J=float(d["objective"]), iterations=int(d["iterations"])))
+    assert rc == 0
+    assert res.verdict in ("ok", "slow"), f"{case.file}: {res.detail} (J = {res.J}, {res.iterations} iterations)"
+
+
+@pytest.mark.parametrize("case", BAD, ids=lambda c: c.file)
+def test_bad_file_one_line(case, tmp_path, capsys):
+    class Proc:  # what _judge_bad reads of a finished process
+        pass
+
+    proc = Proc()
+    proc.returncode, captured = _solve_cli(corpus.CORPUS / case.file, tmp_path, capsys)
+    proc.stdout, proc.stderr = captured.out, captured.err
+    res = corpus._judge_bad(case, proc, 0.0)
+    assert res.verdict == "ok", res.detail
+
+
+def test_every_file_has_an_entry():
+    assert {c.file for c in CASES} == {p.name for p in corpus.CORPUS.glob("*.toml")} - {"expected.toml"}
 
 
 # ---- equal torque bounds: a passive joint ---------------------------------------------------------------
@@ -74,3 +115,22 @@ def test_guess_from_other_model_lacking_coordinates(tmp_path):
     p.write_text(f'extends = "{corpus.CORPUS / "swing-up-equal-range.toml"}"\n[guess]\nfrom = "rotor"\n')
     with pytest.raises(Exception, match=r"\[guess\] from rotor: .* shoulder, elbow are not in it.*give \[guess\] initial"):
         solve(p)
+
+
+# ---- no traceback ------------------------------------------------------------------------------------------
+def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
+    import ocframe.solver.driver as driver
+
+    def boom(*a, **k):
+        raise IndexError("index 3 is out of bounds for axis 1 with size 2")
+
+    monkeypatch.setattr(driver, "solve", boom)
+    monkeypatch.delenv("OCFRAME_DEBUG", raising=False)
+    rc, out = _solve_cli(corpus.CORPUS / "double-integrator.toml", tmp_path, capsys)
+    lines = [ln for ln in out.err.splitlines() if not ln.startswith("solving ")]
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in out.err
+    assert lines[0].startswith("ocframe: error: double-integrator.toml: solve failed in ")
+    assert "IndexError: index 3" in lines[0] and "OCFRAME_DEBUG=1" in lines[0]
+    monkeypatch.setenv("OCFRAME_DEBUG", "1")
+    with pytest.raises(IndexError):
+        main(["solve", str(corpus.CORPUS / "double-integrator.toml"), "--no-plots", "--out", str(tmp_path)])

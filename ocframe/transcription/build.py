@@ -41,6 +41,14 @@ class Built:
     build_time: float
 
 
+def _load(group, spec):
+    """A plugin by name, its errors prefixed with the table that named it."""
+    try:
+        return _registry.load(group, spec.plugin)
+    except OcframeError as exc:
+        raise OcframeError(f"{spec.where}: {exc}") from None
+
+
 def _call(fn, ctx, options, where):
     """A plugin's build, its errors prefixed with the problem file and table that named it."""
     try:
@@ -70,6 +78,10 @@ def build(problem: Problem, guess=None) -> Built:
     """The Pyomo model of a problem (see ocframe.transcription.assembly for its layout)."""
     t0 = time.perf_counter()
     model = _model(problem.model_path)
+    if not model.joint_names:
+        raise OcframeError(
+            f"{problem.path.name}: model: {Path(problem.model_path).name} has no coordinate to move (one link, its "
+            "root fixed); add a link with a joint, or make the root floating ([root] floating = true)")
     ctx = Context(model, problem.duration, parameters=problem.parameters,
                   duration_bounds=problem.duration_bounds)
     ctx.guess = guess if guess is not None else problem.guess
@@ -77,14 +89,14 @@ def build(problem: Problem, guess=None) -> Built:
     ctx.problem_dir = problem.path.parent
     _call(lambda c, _: guess_trajectory(c), ctx, None, problem.path.name)  # bad [guess]: before anything
     spec = problem.parameterization
-    plugin = _registry.load("parameterizations", spec.plugin)
+    plugin = _load("parameterizations", spec)
     caps = getattr(plugin, "capabilities", frozenset())
     _check_capabilities(problem, model, caps)
     ctx.plugin = spec.plugin
     tr = _call(plugin.build, ctx, check_options(plugin, spec.options, spec.where), spec.where)
     contributions, forces, force_symbols = {}, [], []
     for k, cspec in enumerate(problem.constraints, start=1):
-        cplug = _registry.load("constraints", cspec.plugin)
+        cplug = _load("constraints", cspec)
         ctx.plugin = cspec.plugin
         contrib = _call(cplug.build, ctx, check_options(cplug, cspec.options, cspec.where), cspec.where)
         if contrib.generalized_force is not None:
@@ -104,7 +116,7 @@ def build(problem: Problem, guess=None) -> Built:
     if forces:
         add_dynamics(ctx, tr, forces, force_symbols)
         _start_forces(ctx, tr, contributions)
-    cost_plugin = _registry.load("costs", problem.cost.plugin)
+    cost_plugin = _load("costs", problem.cost)
     ctx.plugin = problem.cost.plugin
     contrib = _call(cost_plugin.build, ctx, check_options(cost_plugin, problem.cost.options, problem.cost.where),
                     problem.cost.where)

@@ -16,13 +16,20 @@ def _zeta(opts, actuated, torque_limits, error):
         if not torque_limits:
             raise error("weights", "'normalized' needs torque limits: add a torque-bounds constraint "
                                    "with lower and upper per joint, or give the weights as numbers")
-        return [opts["S"] / max(abs(torque_limits[j][0]), abs(torque_limits[j][1])) ** 2 for j in actuated]
+        return [_normalized(opts["S"], *torque_limits[j]) for j in actuated]
     if isinstance(w, (int, float)) and not isinstance(w, bool):
         return [float(w)] * n
     if isinstance(w, list) and len(w) == n and all(isinstance(v, (int, float)) for v in w):
         return [float(v) for v in w]
     raise error("weights", f"expected \"normalized\", a number, or {n} numbers (one per actuated joint: "
                            f"{', '.join(actuated)}), given {w!r}")
+
+
+def _normalized(S, lo, hi):
+    """S / taubar^2; 0 for a joint whose bounds are both 0: its torque is fixed there (a joint made
+    passive by its bounds), so its effort is no choice to weigh."""
+    taubar = max(abs(lo), abs(hi))
+    return S / taubar**2 if taubar > 0 else 0.0
 
 
 def integrand(ctx, opts):

@@ -108,6 +108,12 @@ print(json.dumps({"total": total, "status": sol.status_msg, "success": sol.succe
 PHASED = [ROOT / "examples" / "back-tuck" / "back-tuck.toml", ROOT / "examples" / "flyaway" / "flyaway.toml"]
 
 
+def outside(r):
+    """The share of solve()'s time spent outside Ipopt's iterations (builds, NLP set-ups, reading
+    the solutions): solve()'s wall time less Ipopt's, over solve()'s."""
+    return f"{(r['total'] - r['wall']) / r['total']:.0%}" if r.get("total") else "-"
+
+
 def rounds_ratio(r, start):
     """The dense solve's own rounds (its wall time less its knots-mode start's) over that start:
     x knots is 1 + this, so x knots <= 2 needs the rounds to cost at most one knots-mode solve."""
@@ -203,6 +209,24 @@ def main_command(repeat):
                   f"{wall:>13.2f} {wall - d['wall_time_s']:>16.2f} {d['J']:>9.6g}", flush=True)
 
 
+def machine_line():
+    """The CPU, its vector extensions (OpenBLAS picks its kernels by them, and the optima reached
+    can depend on them: docs/benchmarks.md), the cores and Python."""
+    model, flags = platform.processor() or "?", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and model == "?":
+                model = line.split(":", 1)[1].strip()
+            elif line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    vector = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
+    kernel = os.environ.get("OPENBLAS_CORETYPE")
+    return (f"machine: {platform.machine()}, {model}, {vector}, {os.cpu_count()} cores"
+            + (f", OPENBLAS_CORETYPE={kernel}" if kernel else "") + f"; python {platform.python_version()}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--N", type=int, default=20)
@@ -216,7 +240,7 @@ def main():
     ap.add_argument("--oracle", action="store_true",
                     help="with --mode dense: also one dense solve that knows the last round's points from the start")
     args = ap.parse_args()
-    print(f"machine: {platform.machine()}, {platform.processor() or '?'}; python {platform.python_version()}")
+    print(machine_line())
     if args.main:
         main_command(args.repeat)
         return
@@ -231,7 +255,7 @@ def main():
     for problem in HANDSTANDS:  # fill the code cache
         run(1.0, 2, "exact", problem=problem)
     print(f"{'problem':>12} {'alpha':>6} {'hessian':>15} {'status':>10} {'iter':>5} {'wall s':>7} {'eval s':>7} "
-          f"{'build s':>7} {'total s':>7} {'J':>8} {'J_s':>8} {'J_e':>8} {'viol':>7} {'cpu s':>7}"
+          f"{'build s':>7} {'total s':>7} {'outside':>7} {'J':>8} {'J_s':>8} {'J_e':>8} {'viol':>7} {'cpu s':>7}"
           + (f" {'x knots':>7} {'x cpu':>6}" if args.mode == "dense" else ""))
     for problem in HANDSTANDS:
         for alpha in (1.0, 0.01):
@@ -242,7 +266,8 @@ def main():
                 ratio = (f" {r['wall'] / start['wall_time_s']:>7.2f} {r['cpu'] / start['cpu_time_s']:>6.2f}"
                          if start.get("wall_time_s") and start.get("cpu_time_s") else "")
                 print(f"{problem.stem:>12} {alpha:>6} {hessian:>15} {status:>10} {r['iterations']:>5} "
-                      f"{r['wall']:>7.2f} {r['eval']:>7.2f} {r['build']:>7.2f} {r['total']:>7.2f} {r['J']:>8.4g} "
+                      f"{r['wall']:>7.2f} {r['eval']:>7.2f} {r['build']:>7.2f} {r['total']:>7.2f} "
+                      f"{outside(r):>7} {r['J']:>8.4g} "
                       f"{r['J_s']:>8.4g} {r['J_e']:>8.4g} {r['violation']:>7.1e} {r['cpu']:>7.2f}{ratio}", flush=True)
                 if args.mode == "dense":
                     print(f"{'':>12} knots-mode start: {start.get('iterations', '-')} it, "

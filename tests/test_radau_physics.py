@@ -7,7 +7,7 @@
   momentum of the velocity interpolant, without ringing. Hermite-Simpson is run on the same problems
   and its ringing recorded (it does not ring on these);
 * ``rest = "both"`` with Radau: the held points are held at the element ends only, the interior Radau
-  points are free, the foot leaves the floor between the knots and the forces ring (a bug, xfail);
+  points are free, so with Radau it holds as "start" does (the foot stays on the floor);
 * flight: the same body thrown in the air keeps its angular momentum about its centre of mass and its
   centre of mass on the parabola, the drift falling with N at Radau IIA's rates;
 * cutting a problem into two phases with a continuous transition keeps its optimum with Radau (the
@@ -191,14 +191,11 @@ def test_a_moving_stance_gives_the_newton_euler_forces_without_ringing(tmp_path,
     assert sol.objective == pytest.approx({"radau": 855.327, "hermite-simpson": 855.400}[scheme], rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'contact rest = "both" with scheme = "radau" holds the points at the element ends only (position '
-    "and velocity at the knots): the interior Radau points (2 per element at d = 3) are not held, so the "
-    "foot leaves the floor between the knots (heel 1.09 cm, toe 2.04 cm above it at the points; 1.46 "
-    "and 2.72 cm on the saved grid), J falls 9.5 % below rest = 'start' (774.24 against 855.33) and the "
-    "normal forces ring (1.12 body weights at the heel, 0.36 at the toe). Measured, N = 10; "
-    "Hermite-Simpson's rest = 'both' gives its rest = 'start' optimum."))
 def test_rest_both_keeps_the_foot_on_the_floor_with_radau(tmp_path, stance_model):
+    """rest = "both" holds the knots' positions and velocities, which fix a Radau element's interior
+    points no more than its ends do: with Radau it holds as "start" does (the position at every
+    point). Measured before that, N = 10: the heel 1.09 cm and the toe 2.04 cm above the floor
+    between the knots, J 774.24 against 855.33, the normal forces ringing by 1.12 body weights."""
     model = stance_model
     sol = _stance(tmp_path, "radau", lean=LEAN, rest="both")
     _, _, _, heel, toe, _ = _at_points(sol, model)

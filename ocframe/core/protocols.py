@@ -178,6 +178,10 @@ class Context:
         # constraints are built before the cost), empty if the problem has none.
         self.torque_limits = dict(torque_limits or {})
         self.parameters = dict(parameters or {})
+        #: Whether q and q' at the knots fix the motion between them (Hermite-Simpson's cubic of its
+        #: ends' values and slopes; a Radau element's interior points are variables of their own):
+        #: set from the parameterization's Transcription before the constraints are built.
+        self.knots_determine_motion = True
         self._n_aux = 0
 
     # -- symbols ---------------------------------------------------------------------------------

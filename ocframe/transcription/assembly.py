@@ -86,6 +86,10 @@ class Transcription:
     # "dynamics" points whose torques nothing but the equations of motion read: ocframe drops those
     # rows and fixes the torques there, then sets them by inverse dynamics after the solve.
     unread_tau: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+    # Whether q and q' at the "knots" fix q between them (Context.knots_determine_motion), so that
+    # a condition held at the knots holds along the elements: true of Hermite-Simpson's cubics, not
+    # of a Radau element, whose interior points are variables of their own.
+    knots_determine_motion: bool = True
 
     def point_vars(self, ctx: Context, p: int) -> dict:
         """{symbol: Pyomo object} at point p (read only: the answer is shared)."""

@@ -94,6 +94,7 @@ def build(problem: Problem, guess=None) -> Built:
     _check_capabilities(problem, model, caps)
     ctx.plugin = spec.plugin
     tr = _call(plugin.build, ctx, check_options(plugin, spec.options, spec.where), spec.where)
+    ctx.knots_determine_motion = tr.knots_determine_motion
     contributions, forces, force_symbols = {}, [], []
     for k, cspec in enumerate(problem.constraints, start=1):
         cplug = _load("constraints", cspec)

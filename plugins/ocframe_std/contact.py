@@ -106,7 +106,10 @@ def build_contact(ctx, opts):
         gen = [g + e for g, e in zip(gen, ctx.generalized_force(name, F, "points"))]
         forces.append({"point": name, "columns": [f"F_x_{name}" if 0 in axes else None, f"F_y_{name}"],
                        **({"ground": opts["height"]} if hold in ("ground", "normal") else {})})
-    cons = _hold_rows(held, opts["rest"] == "both")
+    # "both" holds the knots' positions and velocities, which fix the point between them only where
+    # the knots fix the motion (Hermite-Simpson); elsewhere (Radau) the position at every point, as
+    # "start" holds it, keeps the point at rest at every collocated point, the phase's end included.
+    cons = _hold_rows(held, opts["rest"] == "both" and ctx.knots_determine_motion)
     release = _released(ctx, opts, spec)
     if release:
         rel = [i for i, lab in enumerate(labels) if lab[len("F_x_"):] in release]

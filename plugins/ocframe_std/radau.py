@@ -247,7 +247,8 @@ def build(ctx, opts, frac, interpolated_times):
                if opts["quadrature"] == "gauss" else {})}
     tr = Transcription(m, times, sets, weights_all, sample, ends, info,
                        jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
-                       interpolate=interpolate, expressions=expressions, between=between)
+                       interpolate=interpolate, expressions=expressions, between=between,
+                       knots_determine_motion=d == 1)  # degree 1: the element is its two ends
     if free:
         tr.duration_var = m.T
     return tr

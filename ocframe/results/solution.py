@@ -165,7 +165,8 @@ class Solution:
         return d
 
     def save(self, directory) -> Path:
-        """solution.json + trajectory.csv (columns t, q_*, qd_*, qdd_*, tau_*, then plugin columns)."""
+        """solution.json + trajectory.csv (columns t, q_*, qd_*, qdd_*, tau_*, then plugin columns),
+        and trajectory.sto: the coordinates as an OpenSim motion (:func:`write_sto`)."""
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         traj = self.trajectory()
@@ -186,6 +187,8 @@ class Solution:
         table = np.column_stack(cols)
         np.savetxt(directory / "trajectory.csv", table, delimiter=",", header=",".join(header),
                    comments="", fmt="%.12g")
+        write_sto(directory / "trajectory.sto", traj["t"], dict(zip(self.joint_names, np.asarray(traj["q"]).T)),
+                  name=Path(str(self.problem)).stem or "ocframe")
         (directory / "solution.json").write_text(json.dumps(jsonable(self.to_dict()), indent=1))
         return directory
 
@@ -243,6 +246,23 @@ class Solution:
             saved[n] = rows[n]
         sol._saved = saved
         return sol
+
+
+def write_sto(path, times, columns: dict, name: str = "ocframe") -> Path:
+    """Write an OpenSim motion in the Storage format (.sto): the header (``name``, ``version=1``,
+    ``nRows=``, ``nColumns=`` counting the time column, ``inDegrees=no``, ``endheader``), a line of
+    labels ``time`` then one per column, and one tab-separated row per sample. ``columns`` are
+    {coordinate name: values}, angles in radians and translations in metres as ocframe has them.
+    A time repeated (the boundary of two phases, sampled in each) is written once, its later row,
+    so the times increase as OpenSim expects."""
+    t = np.asarray(times, float)
+    keep = np.append(np.diff(t) > 0, True)
+    table = np.column_stack([t] + [np.asarray(v, float) for v in columns.values()])[keep]
+    head = [name, "version=1", f"nRows={len(table)}", f"nColumns={table.shape[1]}", "inDegrees=no", "endheader",
+            "\t".join(["time", *columns])]
+    path = Path(path)
+    np.savetxt(path, table, delimiter="\t", header="\n".join(head), comments="", fmt="%.12g")
+    return path
 
 
 def jsonable(obj):

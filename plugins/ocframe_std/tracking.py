@@ -6,6 +6,13 @@ The record is a CSV file: a time column and one column per tracked quantity, at 
 the model, ``com``, ``com:<link>``, ``distal:<link>``, ...). ocframe's own trajectory.csv has this
 form, so a saved solution can be tracked as it is (choose its ``q_*`` columns with ``columns``).
 
+The record may also be an OpenSim motion, a ``.mot`` or ``.sto`` file (read by ``read_record``: a
+header closed by ``endheader``, then tab-separated columns, the first ``time``). Its columns are
+OpenSim's coordinate names; ``columns = { knee_angle_r = "knee_l", ... }`` maps them onto the
+model's joints (a value is a joint's name, or ``q_<joint>``, ``x_<point>``, ``y_<point>``), a column
+named as a joint needs no mapping, and its header's ``inDegrees`` says the angles' unit (``unit``
+is for CSV files). The same table maps a CSV's columns.
+
 Between samples the record is interpolated linearly. Compiled expressions see time only as the
 symbol ``t``, so the interpolant is written in closed form, A + B t + sum_k c_k |t - t_k|: it
 equals numpy.interp at every point, and as a function of the parameter t alone it adds nothing
@@ -36,33 +43,54 @@ from ocframe.plugin import (
 )
 
 
-def _quantities(ctx, columns, where):
-    """Per column: (expression of the pointwise symbols, numeric function of a trajectory, angular)."""
+def _quantities(ctx, columns, mapping, where):
+    """Per column: (expression of the pointwise symbols, numeric function of a trajectory, angular).
+    A column is the quantity ``mapping`` maps it to, else its own name: ``q_<joint>``, ``x_<point>``,
+    ``y_<point>``, or a joint's bare name (an OpenSim coordinate's)."""
     out = {}
     for col in columns:
-        kind, _, name = col.partition("_")
+        quantity = mapping.get(col, col)
+        kind, _, name = quantity.partition("_")
         if kind == "q" and name in ctx.joint_names:
             j = ctx.joint_names.index(name)
-            out[col] = (ctx.q[j], lambda traj, j=j: np.asarray(traj["q"])[:, j], ctx.model.angular[j])
+        elif quantity in ctx.joint_names:
+            j = ctx.joint_names.index(quantity)
         elif kind in ("x", "y") and name:
             try:
                 pos = ctx.model.sym_point(name)[0]
             except (KeyError, OcframeError, ValueError):
-                raise _no_quantity(ctx, where, col) from None
+                raise _no_quantity(ctx, where, col, quantity) from None
             k = "xy".index(kind)
             f = sp.lambdify(ctx.q, pos[k], "numpy")
             out[col] = (pos[k], lambda traj, f=f: np.broadcast_to(f(*np.asarray(traj["q"]).T),
                                                                    (len(traj["t"]),)), False)
+            continue
         else:
-            raise _no_quantity(ctx, where, col)
+            raise _no_quantity(ctx, where, col, quantity)
+        out[col] = (ctx.q[j], lambda traj, j=j: np.asarray(traj["q"])[:, j], ctx.model.angular[j])
     return out
 
 
-def _no_quantity(ctx, where, col):
-    return OcframeError(f"tracking: file {where}, column {col!r} names no joint or point; name columns "
+def _no_quantity(ctx, where, col, quantity):
+    mapped = f" (mapped to {quantity!r})" if quantity != col else ""
+    return OcframeError(f"tracking: file {where}, column {col!r}{mapped} names no joint or point; name columns "
                         f"q_<joint> (joints: {', '.join(ctx.joint_names)}) or x_<point>, y_<point> "
-                        f"(points: {', '.join(list(ctx.model.point_names) + ['com'])}), or leave it out "
-                        "of option 'columns'")
+                        f"(points: {', '.join(list(ctx.model.point_names) + ['com'])}), map them with "
+                        f"columns = {{ {col} = \"<joint>\" }}, or leave it out of option 'columns'")
+
+
+def _columns_option(ctx, value):
+    """Option 'columns' as (the file's columns to read or None for all, {file column: quantity})."""
+    if value is None:
+        return None, {}
+    if isinstance(value, str):
+        value = [value]
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return value, {}
+    if isinstance(value, dict) and value and all(isinstance(v, str) for v in value.values()):
+        return list(value), dict(value)
+    raise ctx.error("columns", f"expected a list of the file's columns, [\"q_knee\", ...], or a table mapping them "
+                               f"to the model's joints or points, {{ knee_angle_r = \"knee\", ... }}; given {value!r}")
 
 
 def build(ctx, opts):
@@ -72,16 +100,25 @@ def build(ctx, opts):
     path = Path(opts["file"])
     if not path.is_absolute():
         path = Path(getattr(ctx, "problem_dir", ".")) / path
-    times, data = read_record(path, opts["time"], opts["columns"], who="tracking", fixes={
-        "file": "give the recorded movement's CSV as file = \"...\" (relative to the problem file)",
+    wanted, mapping = _columns_option(ctx, opts["columns"])
+    header = {}
+    times, data = read_record(path, opts["time"], wanted, who="tracking", header=header, fixes={
+        "file": "give the recorded movement's CSV (or OpenSim .mot, .sto) as file = \"...\" (relative to the "
+                "problem file)",
         "time": "name it in the header or set time = \"<column>\"",
         "column": "fix option 'columns' or the file's header"})
+    opensim = "inDegrees" in header
+    time_column = "time" if opensim else opts["time"]
+    if opensim and opts["unit"] == "deg" and not header["inDegrees"]:
+        raise ctx.error("unit", f"\"deg\", but {path} says inDegrees=no; an OpenSim file's header gives its "
+                                "unit: drop option 'unit' or fix the header")
+    degrees = header["inDegrees"] if opensim else opts["unit"] == "deg"
     T, tol = ctx.duration, 1e-9 * max(1.0, ctx.duration)
     if times[0] > tol or times[-1] < T - tol or times[0] < -tol or times[-1] > T + tol:
-        raise OcframeError(f"tracking: file {path}, column {opts['time']!r}: the samples span "
+        raise OcframeError(f"tracking: file {path}, column {time_column!r}: the samples span "
                            f"[{times[0]:g}, {times[-1]:g}] s but the horizon is [0, {T:g}] s; the record must start "
                            "at 0 and end at the duration: shift or trim its times, or set the problem's duration")
-    quantities = _quantities(ctx, list(data), path)
+    quantities = _quantities(ctx, list(data), mapping, path)
     given = opts["weights"] or {}
     for name in given:
         if name not in data:
@@ -93,7 +130,7 @@ def build(ctx, opts):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
             raise ctx.error("weights", f"{c} = {w!r}: expected a number >= 0")
         weights[c] = float(w)
-    scale = [math.pi / 180 if (opts["unit"] == "deg" and angular) else 1.0 for _, _, angular in quantities.values()]
+    scale = [math.pi / 180 if (degrees and angular) else 1.0 for _, _, angular in quantities.values()]
     record = {c: data[c] * f for c, f in zip(data, scale)}
     integrand = sum(weights[c] * (expr - hinge_interpolant(ctx.t, times, record[c])) ** 2
                     for c, (expr, _, _) in quantities.items() if weights[c] != 0.0)
@@ -146,13 +183,18 @@ def build(ctx, opts):
 
 plugin = Plugin(
     name="tracking",
-    description="Tracking: J_track = integral sum w_c (y_c - recorded_c)^2 dt of a CSV record (joints, points)",
+    description="Tracking: J_track = integral sum w_c (y_c - recorded_c)^2 dt of a CSV or OpenSim .mot/.sto "
+                "record (joints, points)",
     options={
         "file": Option(REQUIRED, "the recorded movement: a CSV file (relative to the problem file) with a time "
-                             "column and columns q_<joint>, x_<point>, y_<point>", kind="str"),
-        "columns": Option(None, "the columns to track (default: every column but the time)", kind="names"),
+                             "column and columns q_<joint>, x_<point>, y_<point>, or an OpenSim .mot or .sto "
+                             "file", kind="str"),
+        "columns": Option(None, "the columns to track (default: every column but the time), or a table mapping "
+                                "them to the model: { knee_angle_r = \"knee\" } (a joint, q_<joint>, x_<point>)",
+                          kind="any"),
         "time": Option("t", "name of the time column, in seconds", kind="str"),
-        "unit": Option("rad", "unit of the q_<joint> columns' angles", kind="str", choices=("rad", "deg")),
+        "unit": Option("rad", "unit of a CSV's q_<joint> columns' angles (an OpenSim file's inDegrees gives its "
+                              "own)", kind="str", choices=("rad", "deg")),
         "weights": Option(None, "w_c per column, { <column> = <number> } (default 1; 1/rad^2 or 1/m^2)",
                           kind="table"),
         "with": Option(None, "another cost added to J_track, { plugin = \"<cost>\", <its options> }", kind="table"),

@@ -12,8 +12,8 @@
   centre of mass on the parabola, the drift falling with N at Radau IIA's rates;
 * cutting a problem into two phases with a continuous transition keeps its optimum with Radau (the
   pendulum swing-up of tests/test_phases.py; the moving stance, its contact held across the cut);
-* two hold = "ground" points on one rigid link leave the split of their horizontal forces free: it
-  runs away (xfail, both schemes).
+* two hold = "ground" points on one rigid link: the second is held in its normal direction only, the
+  split of their horizontal forces being statically indeterminate (it ran away before).
 """
 from __future__ import annotations
 
@@ -142,7 +142,7 @@ def test_standing_at_rest_gives_the_statics_without_ringing(tmp_path, stance_mod
     assert Fh + Ft == pytest.approx(np.full_like(Fh, W), abs=1e-6 * W)
     if hold == "toe-ground":
         pf = sol.extra["point_forces"]
-        assert np.abs(np.asarray(pf["F_x_heel"]) + np.asarray(pf["F_x_toe"])).max() < 1e-6 * W
+        assert np.abs(np.asarray(pf["F_x_heel"]) + np.asarray(pf.get("F_x_toe", 0.0))).max() < 1e-6 * W
     assert _normal_ringing(sol) <= 0.02
 
 
@@ -215,23 +215,18 @@ def test_rest_both_keeps_the_foot_on_the_floor_with_hermite_simpson(tmp_path, st
     assert sol.objective == pytest.approx(855.400, rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'two hold = "ground" points on one rigid link (heel and toe of the foot): the split of the horizontal '
-    "force between them is statically indeterminate (and, the foot flat, the two 'rest' rows of their x "
-    "velocities are the same row), nothing in the problem bounds it, and Ipopt lets it run away: "
-    "measured on the moving stance, radau N = 8: 426 iterations, F_x_heel and F_x_toe ringing by 5.3e5 "
-    "body weights (opposite, their sum right), J 855.324; radau N = 10: no convergence in 3000 "
-    "iterations (70 s); N = 12: 225 iterations, 49 body weights; HS N = 8 / 10 / 12: 1065 / 362 / 717 "
-    "iterations, 21 / 3978 / 1891 body weights. The normal forces do not ring (<= 0.5 % W when it "
-    "converges). toe = 'normal' poses the same stance determinately (the test above)."))
 def test_two_ground_points_on_one_link_keep_their_horizontal_forces(tmp_path, stance_model):
+    """Two hold = "ground" points on one rigid link (heel and toe): the split of the tangential force
+    between them is statically indeterminate, so the contact holds the second in its normal direction
+    only and the first takes all of it. Measured before, radau N = 8: 426 iterations, F_x_heel and
+    F_x_toe ringing by 5.3e5 body weights (opposite, their sum right); N = 10 no convergence in 3000."""
     model = stance_model
     W = model.total_mass * model.gravity
     sol = _stance(tmp_path, "radau", "toe-ground", N=8, lean=LEAN)
     t, *_ = _at_points(sol, model)
     pf = sol.extra["point_forces"]
     _, _, dpx = _newton_euler(model, sol, t[1:])
-    Fx = np.asarray(pf["F_x_heel"]) + np.asarray(pf["F_x_toe"])
+    Fx = np.asarray(pf["F_x_heel"]) + np.asarray(pf.get("F_x_toe", 0.0))
     assert Fx[1:] == pytest.approx(dpx, abs=1e-4 * W)  # the sum is the balance's
     assert _normal_ringing(sol) <= 0.02
     assert sol.iterations < 100

@@ -140,6 +140,11 @@ class Model:
         """(Fx, Fy, Mz): force the ground exerts on the root, moment about the root's proximal point."""
         return self.dyn.root_wrench()
 
+    def point_link(self, name: str):
+        """The link a named point is on (None for 'com' and the like)."""
+        p = self._points.get(name)
+        return p.link if p is not None else None
+
     def sym_point(self, name: str):
         """(pos, vel, acc), each a SymPy Matrix (2, 1), of a named point, 'com', 'com:<link>',
         'proximal:<link>' or 'distal:<link>'."""

@@ -45,8 +45,8 @@ def _load(group, spec):
     """A plugin by name, its errors prefixed with the table that named it."""
     try:
         return _registry.load(group, spec.plugin)
-    except OcframeError as exc:
-        raise OcframeError(f"{spec.where}: {exc}") from None
+    except OcframeError as exc:  # the same kind (a PluginError stays one), named by its table
+        raise type(exc)(f"{spec.where}: {exc}") from None
 
 
 def _call(fn, ctx, options, where):

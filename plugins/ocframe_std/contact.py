@@ -8,7 +8,9 @@ variables; ``unilateral-contact`` reads the root wrench of a fixed root (paper e
 * ``hold = "ground"``: on the ground line y = ``height``, at rest where it touches; force (F_x, F_y);
 * ``hold = "normal"``: on the ground line in the normal direction only (it may slide), normal
   force F_y only -- the second support of a body another point of which is already held (the
-  finger tip A0 beside the wrist O1).
+  finger tip A0 beside the wrist O1). A second point of the same link held "ground" (or "fixed"
+  where it starts) is held so too: the split of the tangential force between two points of one
+  rigid link is statically indeterminate, and the first point listed takes all of it.
 
 The forces enter the equations of motion as J_P(q)^T F. A component held at a given value is held
 (``rest = "start"``, the default) at every point of the parameterization, its velocity and
@@ -85,9 +87,19 @@ def build_contact(ctx, opts):
     syms, labels, normals, tangentials = [], [], [], []
     gen = [0] * len(ctx.q)
     forces = []
+    sliding_held = set()  # links one point of which already stops them sliding
     for name, table in spec.items():
         hold, position, kinematics = _point_table(ctx, name, table)
         axes = (0, 1) if hold in ("fixed", "ground") else (1,)
+        link = ctx.model.point_link(name)
+        if 0 in axes and position is None and link is not None:
+            # A second point of one rigid link held along the ground too: how the two share the
+            # tangential force is statically indeterminate (and, the link flat, their velocity rows
+            # are one row), so nothing decides the split and Ipopt lets it run away. Held in its
+            # normal direction only, as hold = "normal" says; the first point takes the tangential force.
+            if link in sliding_held:
+                axes = (1,)
+            sliding_held.add(link)
         target = {0: None, 1: None}
         if hold == "fixed" and position is not None:
             target = {0: float(position[0]), 1: float(position[1])}

@@ -131,12 +131,26 @@ def cmd_solve(args):
     except OSError as exc:
         raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
                            "give a directory path that can be created") from None
+    from ocframe.sweep.multistart import starts_options, summary_line
+
+    count, _, _ = starts_options(problem, args.starts)
+    if args.scheduler and count < 2:
+        raise OcframeError(f"--scheduler {args.scheduler}: runs the starts of a solve with --starts K >= 2 "
+                           "(or [starts] count); one start solves in this process")
     print(f"solving {path} -> {out}/", file=sys.stderr)
-    workers = None if args.no_plots else figure_workers(getattr(problem, "model_path", None))
+    # With several starts the cores are theirs: the figure workers start after them.
+    workers = None if args.no_plots or count > 1 else figure_workers(getattr(problem, "model_path", None))
     try:
-        progress = _progress()
-        sol = solve(problem, progress=progress)
-        progress.done()
+        if count > 1:
+            from ocframe.sweep.multistart import solve_starts
+
+            sol = solve_starts(path, parse_overrides(args.set), count, scheduler=args.scheduler,
+                               starts_dir=out / "starts")
+            workers = None if args.no_plots else figure_workers(getattr(problem, "model_path", None))
+        else:
+            progress = _progress()
+            sol = solve(problem, progress=progress)
+            progress.done()
         sol.save(out)
         if not args.no_plots:
             draw_figures(out, workers)
@@ -149,6 +163,8 @@ def cmd_solve(args):
         if workers is not None:
             workers.shutdown(wait=True, cancel_futures=True)
     _print_solution(sol, out)
+    if "starts" in sol.extra and count > 1:
+        print(f"starts: {summary_line(sol.extra['starts'])}")
     return 0 if sol.success else 1
 
 
@@ -293,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "for several")
     s.add_argument("--out", help="output directory (default results/<problem name>)")
     s.add_argument("--no-plots", action="store_true", help="save the solution without drawing its figures")
+    s.add_argument("--starts", type=int, metavar="K",
+                   help="solve from K starts side by side (the file's guess and K - 1 perturbed ones, one process "
+                        "per core) and keep the best; overrides [starts] count; default 1 (one solve)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --starts K >= 2: run the starts on the Dask scheduler at ADDRESS (tcp://host:8786), "
+                        "or 'local' for a LocalCluster on this machine; default a local process pool")
     s.set_defaults(fn=cmd_solve)
     s = sub.add_parser("sweep", help="solve a grid of parameter values",
                        description="Solve a problem file at every point of a grid of its [parameters] "

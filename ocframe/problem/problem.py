@@ -30,11 +30,16 @@
     extends = "base.toml"           # start from another problem file: its [parameters] are updated,
                                     # its [[constraints]] kept and these appended, other tables replaced
     [solver]                        # hessian = "exact" | "limited-memory"; [solver.ipopt] options
+    [starts]                        # optional: parallel starts of `ocframe solve` (ocframe.sweep.multistart)
+    count = 2                       # the file's guess and count - 1 perturbed ones; the best is kept
+    sd_deg = 10.0                   # the perturbation of the initial posture, N(0, sd_deg^2) per joint
+    time_limit = 600                # optional: seconds per start (only with count >= 2)
 
 Every error names the file, the key and the fix.
 """
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +47,10 @@ from pathlib import Path
 from ocframe.core.errors import OcframeError
 
 TOP_KEYS = {"model", "duration", "parameters", "parameterization", "cost", "constraints", "guess",
-        "solver", "name", "description", "extends", "report", "phases"}
+        "solver", "name", "description", "extends", "report", "phases", "starts"}
+
+#: The keys of a problem file's [starts] (those of a sweep file's [starts], ocframe.sweep.spec).
+STARTS_KEYS = ("count", "sd_deg", "time_limit")
 
 
 @dataclass
@@ -69,6 +77,8 @@ class Problem:
     # Dense-mode refinement's choice ({"<block>.<constraint>": subintervals per row}): where each
     # row of a path constraint is held between the knots. None: everywhere (ocframe.solver.refine.held_pieces).
     hold: dict | None = None
+    # [starts]: {"count", "sd_deg", "time_limit"} as the file gives them ({} without the table)
+    starts: dict = field(default_factory=dict)
 
 
 def duration_spec(value, name):
@@ -97,6 +107,36 @@ def duration_spec(value, name):
         raise OcframeError(f"{name}: duration: expected a positive number of seconds, or a free duration "
                            f"{{ guess = 1.0, lower = 0.5, upper = 2.0 }}, given {value!r}")
     return float(value), None
+
+
+def starts_spec(value, where) -> dict:
+    """A problem file's [starts], checked: the keys it gives (count, sd_deg, time_limit)."""
+    if not isinstance(value, dict):
+        raise OcframeError(f"{where}: [starts]: expected a table, e.g. [starts] count = 2, sd_deg = 10.0")
+    unknown = sorted(set(value) - set(STARTS_KEYS))
+    if unknown:
+        raise OcframeError(f"{where}: [starts]: unknown key {unknown[0]!r}; the keys are {', '.join(STARTS_KEYS)}")
+
+    def num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    out = {}
+    if "count" in value:
+        c = value["count"]
+        if not isinstance(c, int) or isinstance(c, bool) or c < 1:
+            raise OcframeError(f"{where}: [starts] count: expected an integer >= 1 (the starts of one solve), "
+                               f"given {c!r}")
+        out["count"] = c
+    if "sd_deg" in value:
+        if not num(value["sd_deg"]) or value["sd_deg"] < 0:
+            raise OcframeError(f"{where}: [starts] sd_deg: expected a number of degrees >= 0, given {value['sd_deg']!r}")
+        out["sd_deg"] = float(value["sd_deg"])
+    if "time_limit" in value:
+        if not num(value["time_limit"]) or value["time_limit"] <= 0:
+            raise OcframeError(f"{where}: [starts] time_limit: expected seconds > 0 per start, given "
+                               f"{value['time_limit']!r}")
+        out["time_limit"] = float(value["time_limit"])
+    return out
 
 
 def parse_value(text: str):
@@ -185,4 +225,5 @@ def problem_from(path: Path, data: dict, params: dict, where: str, problem_name=
         guess=resolve(data.get("guess", {}), params, f"{where}: [guess]"),
         solver=resolve(data.get("solver", {}), params, f"{where}: [solver]"),
         report=resolve(data.get("report", {}), params, f"{where}: [report]"),
+        starts=starts_spec(resolve(data.get("starts", {}), params, f"{where}: [starts]"), where),
     )

@@ -20,6 +20,10 @@ def _status_msg(info):
     return msg.decode() if isinstance(msg, bytes) else str(msg)
 
 
+#: A held force that rings by more than this fraction of the body weight is warned of.
+RINGING_WARNING = 0.02
+
+
 def read_solution(built, nlp, info, wall, history, hessian, interrupted, families=None):
     """The Solution of one built problem after Ipopt; ``families``: ids of the FamilyData that
     belong to it when the NLP holds more (the other phases of a multi-phase problem)."""
@@ -125,6 +129,15 @@ def _check(built, sol, traj):
     if points:
         sol.extra["point_forces"] = points
     sol.extra["physics"] = physics_report(model, traj, list(model.actuated_names), forces, points)
+    ringing = [r for r in sol.extra["physics"].get("ringing", []) if r["body_weights"] > RINGING_WARNING]
+    if ringing:
+        worst = max(ringing, key=lambda r: r["body_weights"])
+        scheme = built.transcription.info.get("scheme")
+        sol.extra.setdefault("warnings", []).append(
+            f"the held force {worst['force']} rings by {worst['body_weights']:.0%} of the body weight between "
+            f"neighbouring points (t = {worst['t']:.4g} s): not a force to publish"
+            + ("; Hermite-Simpson leaves the contact forces a mode that alternates from point to point, "
+               "scheme = \"radau\" has none (docs/collocation.md)" if scheme == "hermite-simpson" else ""))
     for key, spec in built.problem.report.items():
         sol.extra[key] = _reported(built, traj, key, spec)
 

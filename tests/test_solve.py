@@ -271,3 +271,18 @@ def test_dense_mode_continues_from_a_given_solution():
     first = solve(load_problem(FREE, {"alpha": 1.0, "N": 3, "mode": "dense"}))
     sol = solve(load_problem(FREE, {"alpha": 0.5, "N": 3, "mode": "dense"}), guess=first)
     assert sol.success and "dense_start" not in sol.extra
+
+
+def test_solve_leaves_the_problem_it_is_given_as_it_was():
+    """Dense-mode refinement lays its rounds out (constraint points, held pieces, durations) on a
+    copy: the caller's Problem can be solved again, or compared, as it was written."""
+    import copy
+
+    from ocframe import load_problem
+
+    problem = load_problem(DATA / "state_constrained.toml", {"scheme": "spline-c3"})
+    problem.parameterization.options["mode"] = "dense"
+    before = copy.deepcopy(problem)
+    sol = solve(problem)
+    assert sol.success and sol.extra.get("refinement")
+    assert problem == before

@@ -130,7 +130,7 @@ def _add_expressions(m, basis, n, P):
         val = [[float(Bd[p, k]) for k in nz[p]] for p in range(P)]
 
         # The LinearExpression that sum(c * coef) would build, with its terms in the same order,
-        # built directly (measured, the four components at 370 points: 0.33-0.51 s, then 0.25-0.34 s).
+        # built directly: Pyomo's operators would build it one sum at a time (docs/benchmarks.md).
         def rule(_, p, j, nz=nz, val=val):
             return LinearExpression([MonomialTermExpression((c, coef[j][k])) for c, k in zip(val[p], nz[p])])
 

@@ -286,3 +286,18 @@ def test_solve_leaves_the_problem_it_is_given_as_it_was():
     sol = solve(problem)
     assert sol.success and sol.extra.get("refinement")
     assert problem == before
+
+
+def test_a_solution_shows_itself_in_a_notebook(tmp_path):
+    """Solution._repr_html_ (what Jupyter displays): one table with the status, the costs, the
+    violations and the physics report, the same in memory and loaded from its files."""
+    from ocframe import load_problem
+
+    sol = solve(load_problem(DATA / "state_constrained.toml", {"scheme": "spline-c3"}))
+    page = sol._repr_html_()
+    assert page.startswith("<table>") and page.endswith("</table>")
+    for text in ("optimal", "J_s", "equations of motion", "violation"):
+        assert text in page
+    sol.save(tmp_path)
+    loaded = Solution.load(tmp_path)._repr_html_()
+    assert "equations of motion" in loaded and f"{sol.costs['J']:.6g}" in loaded

@@ -4,6 +4,7 @@ interpolates its saved grid) and writes and reads solution.json and trajectory.c
 interrupted solve is a Solution too (``success = False``, Ipopt's own status)."""
 from __future__ import annotations
 
+import html
 import json
 import math
 from dataclasses import dataclass, field
@@ -12,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ocframe.core.errors import OcframeError
+from ocframe.model.physics import summary_lines
 
 #: Samples per subinterval of a Solution's grid: where violations are checked and what is saved.
 SAMPLES_PER_INTERVAL = 50
@@ -60,6 +62,26 @@ class Solution:
     def __repr__(self):
         return (f"Solution(success={self.success}, status={self.status} {self.status_msg!r}, "
                 f"J={self.objective:.6g}, iterations={self.iterations}, wall_time={self.wall_time_s:.2f}s)")
+
+    def _repr_html_(self):
+        """The summary as a table, for a notebook: status, costs, duration, the largest violation of
+        every path constraint on the grid, the physics report, each phase, the warnings."""
+        rows = [("problem", self.problem),
+                ("status", f"{'optimal' if self.success else 'FAILED'}: {self.status_msg}"),
+                ("iterations", f"{self.iterations} ({self.wall_time_s:.2f} s in Ipopt)"),
+                ("duration", f"{self.duration:.4g} s")]
+        rows += [(k, f"{v:.6g}") for k, v in self.costs.items() if isinstance(v, (int, float))]
+        rows += [(f"violation {k}", f"{v.get('relative', 0.0):.2e} relative") for k, v in self.violations.items()]
+        for part in self.phases or [self]:
+            pre = f"phase {part.extra['phase']['name']}: " if part is not self else ""
+            if pre:
+                rows.append((pre.rstrip(": "), f"{part.duration:.4g} s, J {part.costs.get('J', math.nan):.6g}"))
+            physics = part.extra.get("physics")
+            rows += [(f"{pre}physics", line) for line in (summary_lines(physics) if physics else [])]
+        rows += [("WARNING", w) for w in self.extra.get("warnings", []) or []]
+        body = "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}</th>"
+                       f"<td style='text-align:left'>{html.escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table>{body}</table>"
 
     def __post_init__(self):
         if not self.actuated_names:

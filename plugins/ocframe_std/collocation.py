@@ -133,7 +133,7 @@ def _interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):
 
 
 def build(ctx, opts):
-    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
+    n, T = len(ctx.q), ctx.duration
     frac = _mesh(ctx, opts)
     if opts["scheme"] == "radau":
         return radau.build(ctx, opts, frac, _interpolated_times)
@@ -148,15 +148,38 @@ def build(ctx, opts):
     m = pyo.ConcreteModel(name="collocation")
     # No jerk with a free duration: its equations would be nonlinear in T as well.
     add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
-    J = range(n)
+    tq, elem, s, times, weights = _interpolated_points(ctx, opts, ends, h, ctimes)
+    lag, integ, slope = _basis(s)
+    V = len(elem)
+    if free:
+        _free_collocation(m, ctx, frac, nodes)
+    else:
+        _fixed_collocation(m, h, n)
+    expressions, between = _interpolated_values(m, ctx, frac, h, elem, (lag, integ, slope), P, free)
+    sets = _point_sets(opts, nodes, times, P, len(tq))
+    _start_values(m, ctx, ctimes, elem, h, integ, free)
+    sample, interpolate = _evaluators(m, ctx, ends, h, free)
+    info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],
+            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
+            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
+            **({"gauss_points": opts["gauss_points"], "gauss_intervals": opts["gauss_intervals"]}
+               if opts["quadrature"] == "gauss" else {})}
+    tr = Transcription(m, times, sets, weights, sample, ends, info,
+                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
+                       interpolate=interpolate, expressions=expressions, between=between)
+    if free:
+        tr.duration_var = m.T
+    return tr
 
-    # ---- interpolated points: (time, element) -----------------------------------------------
+
+def _interpolated_points(ctx, opts, ends, h, ctimes):
+    """The interpolated points, (time, element): the quadrature times, each one's element and
+    fraction s in it; then every point's time (collocation points first) and quadrature weight."""
+    P, N = len(ctimes), len(h)
     tq, wq, extra = _interpolated_times(ctx, opts, ends, h, ctimes)
     vt = np.concatenate([tq, extra])
     elem = interval_of(ends, vt)
     s = (vt - ends[elem]) / h[elem]
-    lag, integ, slope = _basis(s)
-    V = len(vt)
     times = np.concatenate([ctimes, vt])
     weights = np.concatenate([np.zeros(P), wq])
     if opts["quadrature"] == "simpson":
@@ -165,46 +188,61 @@ def build(ctx, opts):
             weights[2 * k] += h[k] / 6
             weights[2 * k + 1] += 2 * h[k] / 3
             weights[2 * k + 2] += h[k] / 6
+    return tq, elem, s, times, weights
 
-    # ---- collocation equations ----------------------------------------------------------------
-    if free:
-        lo, hi = ctx.duration_bounds
-        m.T = pyo.Var(bounds=(lo, hi), initialize=T)
-        rows, sym, Tsym, fsym = _element_rows(n)
-        rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
-        def element_vars(p):  # p: the first node of the element
-            out = {ctx.duration_symbol: m.T}
-            for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
-                for off, tag in ((0, "0"), (1, "m"), (2, "1")):
-                    for j in J:
-                        out[sym[f"{v}{tag}_{j}"]] = var[p + off, j]
-            return out
+def _free_collocation(m, ctx, frac, nodes):
+    """A free duration: T a variable, the collocation equations one compiled family over the
+    elements (h = T f_k, bilinear in T and the derivatives)."""
+    n, T = len(ctx.q), ctx.duration
+    J = range(n)
+    lo, hi = ctx.duration_bounds
+    m.T = pyo.Var(bounds=(lo, hi), initialize=T)
+    rows, sym, Tsym, fsym = _element_rows(n)
+    rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
-        labels = [f"{e}_{j}" for x in ("q", "qd") for j in ctx.joint_names for e in (f"simpson_{x}", f"hermite_{x}")]
-        add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
-                              (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, nodes[:-1], labels=labels)
-    else:
-        for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
-            m.add_component(f"simpson_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
-                x[2 * k + 2, j] - x[2 * k, j] - h[k] / 6 * (dx[2 * k, j] + 4 * dx[2 * k + 1, j] + dx[2 * k + 2, j]) == 0)))
-            m.add_component(f"hermite_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
-                x[2 * k + 1, j] - (x[2 * k, j] + x[2 * k + 2, j]) / 2 - h[k] / 8 * (dx[2 * k, j] - dx[2 * k + 2, j]) == 0)))
+    def element_vars(p):  # p: the first node of the element
+        out = {ctx.duration_symbol: m.T}
+        for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
+            for off, tag in ((0, "0"), (1, "m"), (2, "1")):
+                for j in J:
+                    out[sym[f"{v}{tag}_{j}"]] = var[p + off, j]
+        return out
 
-        # Jerk: the slope of the quadratic q'' of each element (at an inner node, the mean of the two
-        # elements' slopes: q'' is only continuous there).
-        def jerk(_, p, j):
-            a = m.qdd
-            if p % 2:  # midpoint of element k
-                return m.qddd[p, j] == (a[p + 1, j] - a[p - 1, j]) / h[p // 2]
-            left = (a[p - 2, j] - 4 * a[p - 1, j] + 3 * a[p, j]) / h[p // 2 - 1] if p > 0 else None
-            right = (-3 * a[p, j] + 4 * a[p + 1, j] - a[p + 2, j]) / h[p // 2] if p < P - 1 else None
-            slopes = [x for x in (left, right) if x is not None]
-            return m.qddd[p, j] == sum(slopes) / len(slopes)
+    labels = [f"{e}_{j}" for x in ("q", "qd") for j in ctx.joint_names for e in (f"simpson_{x}", f"hermite_{x}")]
+    add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
+                          (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, nodes[:-1], labels=labels)
 
-        m.jerk = pyo.Constraint(range(P), J, rule=jerk)
 
-    # ---- values at the interpolated points: linear Expressions along the interpolants ---------
+def _fixed_collocation(m, h, n):
+    """A fixed duration: the collocation equations as linear Constraints, and the jerk's."""
+    N, P, J = len(h), 2 * len(h) + 1, range(n)
+    for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
+        m.add_component(f"simpson_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
+            x[2 * k + 2, j] - x[2 * k, j] - h[k] / 6 * (dx[2 * k, j] + 4 * dx[2 * k + 1, j] + dx[2 * k + 2, j]) == 0)))
+        m.add_component(f"hermite_{name}", pyo.Constraint(range(N), J, rule=lambda _, k, j, x=x, dx=dx: (
+            x[2 * k + 1, j] - (x[2 * k, j] + x[2 * k + 2, j]) / 2 - h[k] / 8 * (dx[2 * k, j] - dx[2 * k + 2, j]) == 0)))
+
+    # Jerk: the slope of the quadratic q'' of each element (at an inner node, the mean of the two
+    # elements' slopes: q'' is only continuous there).
+    def jerk(_, p, j):
+        a = m.qdd
+        if p % 2:  # midpoint of element k
+            return m.qddd[p, j] == (a[p + 1, j] - a[p - 1, j]) / h[p // 2]
+        left = (a[p - 2, j] - 4 * a[p - 1, j] + 3 * a[p, j]) / h[p // 2 - 1] if p > 0 else None
+        right = (-3 * a[p, j] + 4 * a[p + 1, j] - a[p + 2, j]) / h[p // 2] if p < P - 1 else None
+        slopes = [x for x in (left, right) if x is not None]
+        return m.qddd[p, j] == sum(slopes) / len(slopes)
+
+    m.jerk = pyo.Constraint(range(P), J, rule=jerk)
+
+
+def _interpolated_values(m, ctx, frac, h, elem, bases, P, free):
+    """Values at the interpolated points: linear Expressions along the interpolants (q with a free
+    duration: a variable and a family), as Transcription.expressions and .between."""
+    lag, integ, slope = bases
+    na, V, J = len(ctx.tau), len(elem), range(len(ctx.q))
+
     def along(var, v, j, c):
         p0 = 2 * int(elem[v])
         return sum(float(c[i]) * var[p0 + i, j] for i in range(3) if c[i] != 0.0)
@@ -214,20 +252,8 @@ def build(ctx, opts):
         m.qd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qd, v, j, lag[v]))
         m.qdd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, lag[v]))
         m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
-        if free:  # q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family
-            m.q_i = pyo.Var(range(V), J, initialize=0.0)
-            qs = sp.symbols("qi q0 v0 vm v1")
-            Tsym, fsym, c0, cm, c1 = ctx.duration_symbol, *sp.symbols("f_el c0 cm c1")
-            row = qs[0] - qs[1] - Tsym * fsym * (c0 * qs[2] + cm * qs[3] + c1 * qs[4])
-            f_el = (frac[1:] - frac[:-1])[elem]
-            for j in J:
-                def vars_at(v, j=j):
-                    p0 = 2 * int(elem[v])
-                    return {qs[0]: m.q_i[v, j], qs[1]: m.q[p0, j], qs[2]: m.qd[p0, j], qs[3]: m.qd[p0 + 1, j],
-                            qs[4]: m.qd[p0 + 2, j], Tsym: m.T}
-                add_constraint_family(m, f"interpolated_q_{j}", [row], list(qs) + [Tsym], vars_at,
-                                      (fsym, c0, cm, c1), np.column_stack([f_el, integ]), 0.0, 0.0,
-                                      np.arange(V), labels=[ctx.joint_names[j]])
+        if free:
+            _free_interpolated_q(m, ctx, frac, elem, integ)
         else:
             m.q_i = pyo.Expression(range(V), J, rule=lambda _, v, j: m.q[2 * int(elem[v]), j] + along(
                 m.qd, v, j, integ[v] * h[elem[v]]))
@@ -238,17 +264,45 @@ def build(ctx, opts):
                 "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
     between = {P + v: (2 * int(elem[v]) + np.arange(3), lag[v]) for v in range(V)}
+    return expressions, between
 
+
+def _free_interpolated_q(m, ctx, frac, elem, integ):
+    """q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family."""
+    V, J = len(elem), range(len(ctx.q))
+    m.q_i = pyo.Var(range(V), J, initialize=0.0)
+    qs = sp.symbols("qi q0 v0 vm v1")
+    Tsym, fsym, c0, cm, c1 = ctx.duration_symbol, *sp.symbols("f_el c0 cm c1")
+    row = qs[0] - qs[1] - Tsym * fsym * (c0 * qs[2] + cm * qs[3] + c1 * qs[4])
+    f_el = (frac[1:] - frac[:-1])[elem]
+    for j in J:
+        def vars_at(v, j=j):
+            p0 = 2 * int(elem[v])
+            return {qs[0]: m.q_i[v, j], qs[1]: m.q[p0, j], qs[2]: m.qd[p0, j], qs[3]: m.qd[p0 + 1, j],
+                    qs[4]: m.qd[p0 + 2, j], Tsym: m.T}
+        add_constraint_family(m, f"interpolated_q_{j}", [row], list(qs) + [Tsym], vars_at,
+                              (fsym, c0, cm, c1), np.column_stack([f_el, integ]), 0.0, 0.0,
+                              np.arange(V), labels=[ctx.joint_names[j]])
+
+
+def _point_sets(opts, nodes, times, P, n_quadrature):
+    """The point sets of Transcription.sets."""
+    V = len(times) - P
     allp = np.arange(P + V)
     by_time = allp[np.argsort(times, kind="stable")]
     # Dense mode: the collocation points, the dense points and refinement's extra times (the
     # quadrature points carry the cost only: constraints there would add little between points
     # already held and make the active sets of bounds degenerate).
-    dense = np.concatenate([np.arange(P), np.arange(P + len(tq), P + V)])
-    sets = {"knots": nodes, "quadrature": np.arange(P, P + len(tq)) if len(tq) else np.arange(P),
+    dense = np.concatenate([np.arange(P), np.arange(P + n_quadrature, P + V)])
+    return {"knots": nodes, "quadrature": np.arange(P, P + n_quadrature) if n_quadrature else np.arange(P),
             "path": nodes if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
             "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
 
+
+def _start_values(m, ctx, ctimes, elem, h, integ, free):
+    """Start values from the guess at the collocation points (tau by inverse dynamics), and q at
+    the interpolated points when it is a variable."""
+    P, V, J, na = len(ctimes), len(elem), range(len(ctx.q)), len(ctx.tau)
     q, qd, qdd = guess_trajectory(ctx)(ctimes)
     tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
     for p in range(P):
@@ -262,6 +316,13 @@ def build(ctx, opts):
         for v in range(V):
             for j in J:
                 m.q_i[v, j].set_value(float(q[2 * elem[v], j] + h[elem[v]] * (integ[v] @ qd[2 * elem[v] + np.arange(3), j])))
+
+
+def _evaluators(m, ctx, ends, h, free):
+    """sample(t) and interpolate(values, t) along the elements' interpolants (times scaled by
+    T / T_guess with a free duration)."""
+    T, N = ctx.duration, len(h)
+    P, J, na = 2 * N + 1, range(len(ctx.q)), len(ctx.tau)
 
     def scale():
         return float(pyo.value(m.T)) / T if free else 1.0
@@ -293,17 +354,7 @@ def build(ctx, opts):
         out["qddd"] = combine(sl, val["qdd"], k) / hk[:, None]
         return out
 
-    info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],
-            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
-            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
-            **({"gauss_points": opts["gauss_points"], "gauss_intervals": opts["gauss_intervals"]}
-               if opts["quadrature"] == "gauss" else {})}
-    tr = Transcription(m, times, sets, weights, sample, ends, info,
-                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
-                       interpolate=interpolate, expressions=expressions, between=between)
-    if free:
-        tr.duration_var = m.T
-    return tr
+    return sample, interpolate
 
 
 plugin = Plugin(

@@ -94,7 +94,7 @@ def build(ctx, opts, frac, interpolated_times):
     d = opts["degree"]
     if not isinstance(d, int) or d < 1:
         raise ctx.error("degree", f"expected a polynomial degree >= 1, given {d}")
-    n, na, T = len(ctx.q), len(ctx.tau), ctx.duration
+    n, T = len(ctx.q), ctx.duration
     N = len(frac) - 1
     ends = frac * T
     h = np.diff(ends)
@@ -107,65 +107,104 @@ def build(ctx, opts, frac, interpolated_times):
     m = pyo.ConcreteModel(name="collocation")
     # No jerk with a free duration: the slope of q'' divided by h = T f is not linear in T.
     add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
-    J = range(n)
-
-    # ---- interpolated points ------------------------------------------------------------------
     # Gauss-Legendre with at least d + 1 points per sub-interval: exact for a product of two of
     # the element's degree-d interpolants (tau^2, q' tau), whatever gauss_points says.
     g = max(opts["gauss_points"], d + 1)
+    tq, elem, s, times, weights_all = _interpolated_points(ctx, opts, ends, h, ctimes, d, g, interpolated_times)
+    lag, slope = basis(c, s), basis(c, s, der=1)
+    V = len(elem)
+    if free:
+        _free_collocation(m, ctx, frac, D, knots)
+    else:
+        _fixed_collocation(m, h, D, n)
+    expressions, between = _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free)
+    sets = _point_sets(opts, knots, times, P, len(tq))
+    _start_values(m, ctx, ctimes)
+    sample, interpolate = _evaluators(m, ctx, ends, h, c, free)
+    info = {"plugin": "collocation", "scheme": "radau", "degree": d, "N": N, "mode": opts["mode"],
+            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
+            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
+            **({"gauss_points": g, "gauss_intervals": opts["gauss_intervals"]}
+               if opts["quadrature"] == "gauss" else {})}
+    tr = Transcription(m, times, sets, weights_all, sample, ends, info,
+                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
+                       interpolate=interpolate, expressions=expressions, between=between,
+                       knots_determine_motion=d == 1)  # degree 1: the element is its two ends
+    if free:
+        tr.duration_var = m.T
+    return tr
+
+
+def _interpolated_points(ctx, opts, ends, h, ctimes, d, g, interpolated_times):
+    """The interpolated points: the quadrature times, each one's element and fraction s in it;
+    then every point's time (collocation points first) and quadrature weight."""
+    P, N = len(ctimes), len(h)
     tq, wq, extra = interpolated_times(ctx, opts, ends, h, ctimes, g)
     vt = np.concatenate([tq, extra])
     elem = interval_of(ends, vt)
     s = (vt - ends[elem]) / h[elem]
-    lag, slope = basis(c, s), basis(c, s, der=1)
-    V = len(vt)
     times = np.concatenate([ctimes, vt])
     weights_all = np.concatenate([np.zeros(P), wq])
     if opts["quadrature"] == "simpson":  # the scheme's own rule on its points: Radau's weights
         b = weights(d)
         for k in range(N):
             weights_all[k * d:k * d + d + 1] += h[k] * b
+    return tq, elem, s, times, weights_all
 
-    # ---- collocation equations ----------------------------------------------------------------
-    if free:
-        lo, hi = ctx.duration_bounds
-        m.T = pyo.Var(bounds=(lo, hi), initialize=T)
-        rows, sym, Tsym, fsym = _element_rows(n, D)
-        rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
-        def element_vars(p):  # p: the element's first point
-            out = {ctx.duration_symbol: m.T}
-            for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
-                for k in range(d + 1):
-                    for j in J:
-                        out[sym[f"{v}{k}_{j}"]] = var[p + k, j]
-            return out
+def _free_collocation(m, ctx, frac, D, knots):
+    """A free duration: T a variable, the collocation equations one compiled family over the
+    elements (h = T f_k)."""
+    n, T, d = len(ctx.q), ctx.duration, D.shape[0] - 1
+    J = range(n)
+    lo, hi = ctx.duration_bounds
+    m.T = pyo.Var(bounds=(lo, hi), initialize=T)
+    rows, sym, Tsym, fsym = _element_rows(n, D)
+    rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
-        labels = [f"radau_{x}_{i}_{name}" for x in ("q", "qd") for i in range(1, d + 1) for name in ctx.joint_names]
-        add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
-                              (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, knots[:-1], labels=labels)
-    else:
-        for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
-            def row(_, k, i, j, x=x, dx=dx):
-                return sum(float(D[i, l]) * x[k * d + l, j] for l in range(d + 1)) - float(h[k]) * dx[k * d + i, j] == 0
+    def element_vars(p):  # p: the element's first point
+        out = {ctx.duration_symbol: m.T}
+        for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
+            for k in range(d + 1):
+                for j in J:
+                    out[sym[f"{v}{k}_{j}"]] = var[p + k, j]
+        return out
 
-            m.add_component(f"radau_{name}", pyo.Constraint(range(N), range(1, d + 1), J, rule=row))
+    labels = [f"radau_{x}_{i}_{name}" for x in ("q", "qd") for i in range(1, d + 1) for name in ctx.joint_names]
+    add_constraint_family(m, "collocation", rows, list(sym.values()) + [ctx.duration_symbol], element_vars,
+                          (fsym,), (frac[1:] - frac[:-1])[:, None], 0.0, 0.0, knots[:-1], labels=labels)
 
-        # Jerk: the slope of the element's q'' polynomial (at a shared element end, the mean of the
-        # two elements' slopes: q'' is only continuous there).
-        def jerk(_, p, j):
-            a = m.qdd
-            sides = []
-            k, i = divmod(p, d)
-            if k < N:  # the element starting at or containing p
-                sides.append(sum(float(D[i, l]) * a[k * d + l, j] for l in range(d + 1)) / float(h[k]))
-            if i == 0 and k > 0:  # the end of the element before
-                sides.append(sum(float(D[d, l]) * a[(k - 1) * d + l, j] for l in range(d + 1)) / float(h[k - 1]))
-            return m.qddd[p, j] == sum(sides) / len(sides)
 
-        m.jerk = pyo.Constraint(range(P), J, rule=jerk)
+def _fixed_collocation(m, h, D, n):
+    """A fixed duration: the collocation equations as linear Constraints, and the jerk's."""
+    N, d, J = len(h), D.shape[0] - 1, range(n)
+    P = N * d + 1
+    for name, x, dx in (("q", m.q, m.qd), ("qd", m.qd, m.qdd)):
+        def row(_, k, i, j, x=x, dx=dx):
+            return sum(float(D[i, l]) * x[k * d + l, j] for l in range(d + 1)) - float(h[k]) * dx[k * d + i, j] == 0
 
-    # ---- values at the interpolated points: linear Expressions along the interpolants ---------
+        m.add_component(f"radau_{name}", pyo.Constraint(range(N), range(1, d + 1), J, rule=row))
+
+    # Jerk: the slope of the element's q'' polynomial (at a shared element end, the mean of the
+    # two elements' slopes: q'' is only continuous there).
+    def jerk(_, p, j):
+        a = m.qdd
+        sides = []
+        k, i = divmod(p, d)
+        if k < N:  # the element starting at or containing p
+            sides.append(sum(float(D[i, l]) * a[k * d + l, j] for l in range(d + 1)) / float(h[k]))
+        if i == 0 and k > 0:  # the end of the element before
+            sides.append(sum(float(D[d, l]) * a[(k - 1) * d + l, j] for l in range(d + 1)) / float(h[k - 1]))
+        return m.qddd[p, j] == sum(sides) / len(sides)
+
+    m.jerk = pyo.Constraint(range(P), J, rule=jerk)
+
+
+def _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free):
+    """Values at the interpolated points: linear Expressions along the interpolants, as
+    Transcription.expressions and .between."""
+    na, V, J = len(ctx.tau), len(elem), range(len(ctx.q))
+
     def along(var, v, j, coef):
         p0 = d * int(elem[v])
         return sum(float(coef[i]) * var[p0 + i, j] for i in range(d + 1) if coef[i] != 0.0)
@@ -186,22 +225,32 @@ def build(ctx, opts, frac, interpolated_times):
                 "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
     between = {P + v: (d * int(elem[v]) + np.arange(d + 1), lag[v]) for v in range(V)}
+    return expressions, between
 
+
+def _point_sets(opts, knots, times, P, n_quadrature):
+    """The point sets of Transcription.sets.
+
+    The equations of motion hold at every point, point 0 included, although there q'' and tau
+    enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
+    they add no condition on the motion (q, q'), so the order of the scheme stays; without them
+    q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
+    q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
+    cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
+    gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
+    condition too many on a passive coordinate's row.)"""
+    V = len(times) - P
     allp = np.arange(P + V)
     by_time = allp[np.argsort(times, kind="stable")]
-    dense = np.concatenate([np.arange(P), np.arange(P + len(tq), P + V)])
-    # The equations of motion hold at every point, point 0 included, although there q'' and tau
-    # enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
-    # they add no condition on the motion (q, q'), so the order of the scheme stays; without them
-    # q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
-    # q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
-    # cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
-    # gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
-    # condition too many on a passive coordinate's row.)
-    sets = {"knots": knots, "quadrature": np.arange(P, P + len(tq)) if len(tq) else np.arange(P),
+    dense = np.concatenate([np.arange(P), np.arange(P + n_quadrature, P + V)])
+    return {"knots": knots, "quadrature": np.arange(P, P + n_quadrature) if n_quadrature else np.arange(P),
             "path": knots if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
             "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
 
+
+def _start_values(m, ctx, ctimes):
+    """Start values from the guess at the points (tau by inverse dynamics)."""
+    P, J, na = len(ctimes), range(len(ctx.q)), len(ctx.tau)
     q, qd, qdd = guess_trajectory(ctx)(ctimes)
     tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
     for p in range(P):
@@ -211,6 +260,13 @@ def build(ctx, opts, frac, interpolated_times):
             m.qdd[p, j].set_value(float(qdd[p, j]))
         for a in range(na):
             m.tau[p, a].set_value(float(tau[p, a]))
+
+
+def _evaluators(m, ctx, ends, h, c, free):
+    """sample(t) and interpolate(values, t) along the elements' degree-d polynomials (times scaled
+    by T / T_guess with a free duration)."""
+    T, N, d = ctx.duration, len(h), len(c) - 1
+    P, J, na = N * d + 1, range(len(ctx.q)), len(ctx.tau)
 
     def scale():
         return float(pyo.value(m.T)) / T if free else 1.0
@@ -240,15 +296,4 @@ def build(ctx, opts, frac, interpolated_times):
         out["qddd"] = combine(basis(c, s, der=1), val["qdd"], k) / hk[:, None]
         return out
 
-    info = {"plugin": "collocation", "scheme": "radau", "degree": d, "N": N, "mode": opts["mode"],
-            "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
-            **({"mesh": frac.tolist()} if opts["mesh"] else {}),
-            **({"gauss_points": g, "gauss_intervals": opts["gauss_intervals"]}
-               if opts["quadrature"] == "gauss" else {})}
-    tr = Transcription(m, times, sets, weights_all, sample, ends, info,
-                       jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
-                       interpolate=interpolate, expressions=expressions, between=between,
-                       knots_determine_motion=d == 1)  # degree 1: the element is its two ends
-    if free:
-        tr.duration_var = m.T
-    return tr
+    return sample, interpolate

@@ -97,6 +97,23 @@ def build(ctx, opts):
     if ctx.duration_bounds is not None:
         raise ctx.error("file", "a record has its own time line, so tracking needs a fixed duration: give the "
                                 "problem duration = <s> (the record's length)")
+    path, mapping, times, data, degrees = _record(ctx, opts)
+    quantities = _quantities(ctx, list(data), mapping, path)
+    weights = _weights(ctx, opts, data)
+    scale = [math.pi / 180 if (degrees and angular) else 1.0 for _, _, angular in quantities.values()]
+    record = {c: data[c] * f for c, f in zip(data, scale)}
+    integrand = sum(weights[c] * (expr - hinge_interpolant(ctx.t, times, record[c])) ** 2
+                    for c, (expr, _, _) in quantities.items() if weights[c] != 0.0)
+    terms = [Integral("J_track", integrand)]
+    report = _report(quantities, times, record, weights)
+    contrib, other_report = _with_other(ctx, opts, terms)
+    contrib.report = _all_reports([report] + ([other_report] if other_report is not None else []))
+    return contrib
+
+
+def _record(ctx, opts):
+    """The record read and checked: (its path, {file column: quantity}, its times, {column:
+    values}, whether its angles are in degrees)."""
     path = Path(opts["file"])
     if not path.is_absolute():
         path = Path(getattr(ctx, "problem_dir", ".")) / path
@@ -118,7 +135,11 @@ def build(ctx, opts):
         raise OcframeError(f"tracking: file {path}, column {time_column!r}: the samples span "
                            f"[{times[0]:g}, {times[-1]:g}] s but the horizon is [0, {T:g}] s; the record must start "
                            "at 0 and end at the duration: shift or trim its times, or set the problem's duration")
-    quantities = _quantities(ctx, list(data), mapping, path)
+    return path, mapping, times, data, degrees
+
+
+def _weights(ctx, opts, data):
+    """Option 'weights' checked: w_c per tracked column, 1 where not given."""
     given = opts["weights"] or {}
     for name in given:
         if name not in data:
@@ -130,13 +151,10 @@ def build(ctx, opts):
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
             raise ctx.error("weights", f"{c} = {w!r}: expected a number >= 0")
         weights[c] = float(w)
-    scale = [math.pi / 180 if (degrees and angular) else 1.0 for _, _, angular in quantities.values()]
-    record = {c: data[c] * f for c, f in zip(data, scale)}
-    integrand = sum(weights[c] * (expr - hinge_interpolant(ctx.t, times, record[c])) ** 2
-                    for c, (expr, _, _) in quantities.items() if weights[c] != 0.0)
-    terms = [Integral("J_track", integrand)]
-    contrib = Contribution(terms=terms)
+    return weights
 
+
+def _report(quantities, times, record, weights):
     def report(sol, traj):
         # The distance on the solution's dense grid, by numpy's own interpolation of the record.
         t = np.asarray(traj["t"])
@@ -148,37 +166,43 @@ def build(ctx, opts):
         out["track_rms"] = float(np.sqrt(np.trapezoid(sq, t) / (t[-1] - t[0]) / max(sum(weights.values()), 1e-300)))
         return out
 
+    return report
+
+
+def _with_other(ctx, opts, terms):
+    """Option 'with': J_track's terms and the other cost's (times with_weight) as one
+    Contribution, and the other cost's report (None: none)."""
     if opts["with_weight"] < 0:
         raise ctx.error("with_weight", f"expected a weight >= 0, given {opts['with_weight']}")
-    reports = [report]
     other = opts["with"]
-    if other and opts["with_weight"] != 0.0:  # at weight 0 an energetic term's slacks would float free
-        other = dict(other)
-        name = other.pop("plugin", None)
-        if not isinstance(name, str):
-            raise ctx.error("with", "expected a table naming the other cost, e.g. "
-                                    "with = { plugin = \"mixed\", alpha = 0.01 }")
-        if name == "tracking":
-            raise ctx.error("with", "tracking cannot be composed with itself; list every column in one record")
-        plugin = load_plugin("costs", name)
-        ctx.plugin = name  # its errors name it, not tracking
-        try:
-            o = plugin.build(ctx, check_options(plugin, other, f"tracking, option 'with' ({name})"))
-        finally:
-            ctx.plugin = "tracking"
-        for term in o.terms:
-            term.coefficient *= opts["with_weight"]
-        contrib = Contribution(terms=terms + o.terms, constraints=o.constraints, auxiliaries=o.auxiliaries)
-        if o.report is not None:
-            reports.append(o.report)
+    if not other or opts["with_weight"] == 0.0:  # at weight 0 an energetic term's slacks would float free
+        return Contribution(terms=terms), None
+    other = dict(other)
+    name = other.pop("plugin", None)
+    if not isinstance(name, str):
+        raise ctx.error("with", "expected a table naming the other cost, e.g. "
+                                "with = { plugin = \"mixed\", alpha = 0.01 }")
+    if name == "tracking":
+        raise ctx.error("with", "tracking cannot be composed with itself; list every column in one record")
+    plugin = load_plugin("costs", name)
+    ctx.plugin = name  # its errors name it, not tracking
+    try:
+        o = plugin.build(ctx, check_options(plugin, other, f"tracking, option 'with' ({name})"))
+    finally:
+        ctx.plugin = "tracking"
+    for term in o.terms:
+        term.coefficient *= opts["with_weight"]
+    return Contribution(terms=terms + o.terms, constraints=o.constraints, auxiliaries=o.auxiliaries), o.report
+
+
+def _all_reports(reports):
     def all_reports(sol, traj):
         out = {}
         for r in reports:
             out.update(r(sol, traj))
         return out
 
-    contrib.report = all_reports
-    return contrib
+    return all_reports
 
 
 plugin = Plugin(

@@ -80,34 +80,40 @@ def _link(pp, root, before, after, k):
     root.add_component(f"transition_{k}", block)
     block.q = pyo.Constraint(range(n), rule=lambda _, j: ma.q[first, j] - mb.q[last, j] == 0)
     if ph.transition == "continuous":
-        _relax_repeated_holds(before, after)
-        block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
-        # The torques too: an actuator does not jump because a contact ends or starts, and so a
-        # problem cut into phases at any time is the same problem (tests/test_phases.py).
-        # Both sides fixed (a joint made passive by equal torque bounds, hold_equal_torques): a row
-        # without a variable, which Ipopt would see as a zero row of its Jacobian.
-        block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: (
-            pyo.Constraint.Skip if getattr(ma.tau[first, a], "fixed", False) and getattr(mb.tau[last, a], "fixed", False)
-            else ma.tau[first, a] - mb.tau[last, a] == 0))
+        _continuous(block, before, after, last, first)
         return {}
+    return _impact(pp, block, before, after, k)
+
+
+def _continuous(block, before, after, last, first):
+    """q' and tau continuous across the transition."""
+    n = len(before.ctx.q)
+    mb, ma = before.transcription.model, after.transcription.model
+    _relax_repeated_holds(before, after)
+    block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
+    # The torques too: an actuator does not jump because a contact ends or starts, and so a
+    # problem cut into phases at any time is the same problem (tests/test_phases.py).
+    # Both sides fixed (a joint made passive by equal torque bounds, hold_equal_torques): a row
+    # without a variable, which Ipopt would see as a zero row of its Jacobian.
+    block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: (
+        pyo.Constraint.Skip if getattr(ma.tau[first, a], "fixed", False) and getattr(mb.tau[last, a], "fixed", False)
+        else ma.tau[first, a] - mb.tau[last, a] == 0))
+
+
+def _impact(pp, block, before, after, k):
+    """q' jumping by the impulse of the contacts that start with phase k: M (q'+ - q'-) = J^T Lambda,
+    the impulse a variable (its normal components >= 0, in each contact's friction cone)."""
+    ph = pp.phases[k]
     ctx = after.ctx
+    n = len(before.ctx.q)
+    mb, ma = before.transcription.model, after.transcription.model
+    last, first = _ends(before)[1], _ends(after)[0]
     points = [f for _, contrib, _ in after.contributions.values() for f in contrib.forces]
     if not points:
         raise OcframeError(
             f"{pp.path.name}: phase {ph.name!r}: transition = \"impact\" needs a contact that starts with "
             "this phase (a contact plugin in its [[phases.constraints]]); add one, or use transition = \"continuous\"")
-    labels, force_rows, unilateral, lam = [], [sp.S.Zero] * n, [], []
-    for f in points:
-        axes = [a for a, col in enumerate(f["columns"]) if col is not None]
-        syms = [sp.Symbol(f"impulse_{k}_{len(lam) + i}") for i in range(len(axes))]
-        F = [0, 0]
-        for a, s in zip(axes, syms):
-            F[a] = s
-            labels.append(f"{'xy'[a]}_{f['point']}")
-        lam += syms
-        force_rows = [r + g for r, g in zip(force_rows, ctx.generalized_force(f["point"], F))]
-        if f.get("cone", {}).get("unilateral"):  # the contact's own declaration, as its forces'
-            unilateral.append(len(lam) - 1)  # the normal (y) component is each point's last
+    labels, force_rows, unilateral, lam = _impulse_symbols(ctx, points, k, n)
     qd_after = tuple(sp.Symbol(f"qd_after_{j}") for j in range(n))
     M = ctx.model.sym_mass_matrix()
     rows = list(M * (sp.Matrix(qd_after) - sp.Matrix(ctx.qd)) - sp.Matrix(force_rows))
@@ -121,17 +127,50 @@ def _link(pp, root, before, after, k):
         out.update({s: block.impulse[i] for i, s in enumerate(lam)})
         return out
 
-    # Start value: the impulse that best explains the start values' jump of q' (zero would leave
-    # the momentum rows far from held and send Ipopt away from a good guess).
+    _impulse_start(block, before, after, force_rows, lam, unilateral)
+    add_constraint_family(block, "momentum", rows, tuple(ctx.q) + tuple(ctx.qd) + qd_after + tuple(lam),
+                          point_vars, (ctx.t,), [[0.0]], 0.0, 0.0, [0], labels=ctx.joint_names)
+    _impulse_cone(block, after, labels)
+    return {k: (labels, block.impulse)}
+
+
+def _impulse_symbols(ctx, points, k, n):
+    """The impulse's components, one symbol per force column of each contact point: their labels,
+    the generalized impulse J^T Lambda (n rows), the indices of the normal components of
+    unilateral contacts, and the symbols."""
+    labels, force_rows, unilateral, lam = [], [sp.S.Zero] * n, [], []
+    for f in points:
+        axes = [a for a, col in enumerate(f["columns"]) if col is not None]
+        syms = [sp.Symbol(f"impulse_{k}_{len(lam) + i}") for i in range(len(axes))]
+        F = [0, 0]
+        for a, s in zip(axes, syms):
+            F[a] = s
+            labels.append(f"{'xy'[a]}_{f['point']}")
+        lam += syms
+        force_rows = [r + g for r, g in zip(force_rows, ctx.generalized_force(f["point"], F))]
+        if f.get("cone", {}).get("unilateral"):  # the contact's own declaration, as its forces'
+            unilateral.append(len(lam) - 1)  # the normal (y) component is each point's last
+    return labels, force_rows, unilateral, lam
+
+
+def _impulse_start(block, before, after, force_rows, lam, unilateral):
+    """Start value: the impulse that best explains the start values' jump of q' (zero would leave
+    the momentum rows far from held and send Ipopt away from a good guess)."""
+    ctx = after.ctx
+    n = len(before.ctx.q)
+    mb, ma = before.transcription.model, after.transcription.model
+    last, first = _ends(before)[1], _ends(after)[0]
     q0 = np.array([pyo.value(mb.q[last, j]) for j in range(n)])
     jump = np.array([pyo.value(ma.qd[first, j]) - pyo.value(mb.qd[last, j]) for j in range(n)])
     A = np.asarray(sp.lambdify(ctx.q, sp.Matrix(force_rows).jacobian(sp.Matrix(lam)), "numpy")(*q0), float)
     start = np.linalg.lstsq(A, ctx.model.mass_matrix(q0) @ jump, rcond=None)[0]
     for i, v in enumerate(start):
         block.impulse[i].set_value(max(float(v), 0.0) if i in unilateral else float(v))
-    add_constraint_family(block, "momentum", rows, tuple(ctx.q) + tuple(ctx.qd) + qd_after + tuple(lam),
-                          point_vars, (ctx.t,), [[0.0]], 0.0, 0.0, [0], labels=ctx.joint_names)
-    cone = []  # |sum Lambda_x| <= f sum Lambda_y over each contact's points, like its forces
+
+
+def _impulse_cone(block, after, labels):
+    """|sum Lambda_x| <= f sum Lambda_y over each contact's points, like its forces."""
+    cone = []
     for _, contrib, _ in after.contributions.values():
         fr = contrib.forces[0].get("cone", {}).get("friction") if contrib.forces else None
         if fr is None:
@@ -144,7 +183,6 @@ def _link(pp, root, before, after, k):
         block.cone = pyo.ConstraintList()
         for c in cone:
             block.cone.add(c)
-    return {k: (labels, block.impulse)}
 
 
 def _relax_repeated_holds(before, after):

@@ -402,7 +402,8 @@ def main(argv=None):
         return args.fn(args) or 0
     except OcframeError as exc:
         msg = _one_line(exc)
-        if subject and subject not in msg:
+        # an error of a command-line option names the option, not the file
+        if subject and subject not in msg and not msg.startswith("--"):
             msg = f"{subject}: {msg}"
         print(f"ocframe: error: {msg}", file=sys.stderr)
         return 2

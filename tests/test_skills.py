@@ -59,6 +59,9 @@ class _Mapped:
 
     def __init__(self, sol, drop=False):
         self.sol, self.duration, self.drop = sol, sol.duration, drop
+        # what a guess matches coordinates by: the floating base's root coordinates, then the joints
+        self.joint_names = list(sol.joint_names[3:]) if drop else ["root_x", "root_y", "root_angle",
+                                                                      *sol.joint_names]
 
     def trajectory(self, t):
         tr = self.sol.trajectory(t)

@@ -34,7 +34,8 @@ Parameterizations
     ``Transcription`` (what ``build`` returns), ``add_pointwise_variables``,
     ``add_constraint_family`` (rows over any grouping of variables, compiled once),
     ``guess_trajectory`` (the problem's initial guess as functions of time), ``interval_of``
-    (the interval of a partition that holds each time), and ``spline``, the paper's C3 quartic
+    (the interval of a partition that holds each time), ``locate_in_elements`` (each time's
+    element, its fraction of it and its length), and ``spline``, the paper's C3 quartic
     spline (``spline.knots``, ``spline.basis``, ``spline.gauss_legendre``, ``spline.fit``, ...).
 
 Recorded movements
@@ -73,7 +74,7 @@ from ocframe.transcription.assembly import (
     add_pointwise_variables,
     guess_trajectory,
 )
-from ocframe.transcription.spline import interval_of
+from ocframe.transcription.spline import interval_of, locate_in_elements
 
 __all__ = [  # noqa: RUF022 -- grouped as the docstring groups them, not sorted
     # the protocol
@@ -85,7 +86,7 @@ __all__ = [  # noqa: RUF022 -- grouped as the docstring groups them, not sorted
     "load_plugin", "available_plugins",
     # parameterizations
     "Transcription", "add_pointwise_variables", "add_constraint_family", "guess_trajectory",
-    "interval_of", "spline",
+    "interval_of", "locate_in_elements", "spline",
     # recorded movements
     "read_record", "hinge_interpolant",
     # checkers

@@ -178,6 +178,17 @@ def interval_of(ends, t) -> np.ndarray:
     return np.clip(np.searchsorted(ends, np.asarray(t, float), side="right") - 1, 0, len(ends) - 2)
 
 
+def locate_in_elements(ends, t, scale=1.0):
+    """For each time t: (its element k among the element ``ends``, its fraction s of that element,
+    the element's length), the ends scaled by ``scale`` (a free duration's T / T_guess); times
+    outside [0, end] are clipped to it."""
+    ends = np.asarray(ends, float)
+    e, h = ends * scale, np.diff(ends)
+    t = np.clip(np.asarray(t, float), 0.0, e[-1])
+    k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, len(h) - 1)
+    return k, (t - e[k]) / (h[k] * scale), h[k] * scale
+
+
 def _locate(N: int, T: float, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Piece index j and normalized time s in [0, 1] for each time, all of shape (len(t),).
 

@@ -46,6 +46,7 @@ from ocframe.plugin import (
     add_pointwise_variables,
     guess_trajectory,
     interval_of,
+    locate_in_elements,
 )
 from ocframe_std import radau
 
@@ -328,11 +329,7 @@ def _evaluators(m, ctx, ends, h, free):
         return float(pyo.value(m.T)) / T if free else 1.0
 
     def locate(t):
-        c = scale()
-        e = ends * c
-        t = np.clip(np.asarray(t, float), 0.0, e[-1])
-        k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, N - 1)
-        return k, (t - e[k]) / (h[k] * c), h[k] * c
+        return locate_in_elements(ends, t, scale())
 
     def combine(basis, values, k):
         """Per time, sum_i basis[:, i] * values at the i-th point (node, midpoint, node) of its element."""

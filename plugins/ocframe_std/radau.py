@@ -22,7 +22,14 @@ import pyomo.environ as pyo
 import sympy as sp
 from numpy.polynomial import legendre as _leg
 
-from ocframe.plugin import Transcription, add_constraint_family, add_pointwise_variables, guess_trajectory, interval_of
+from ocframe.plugin import (
+    Transcription,
+    add_constraint_family,
+    add_pointwise_variables,
+    guess_trajectory,
+    interval_of,
+    locate_in_elements,
+)
 
 
 def nodes(d):
@@ -272,11 +279,7 @@ def _evaluators(m, ctx, ends, h, c, free):
         return float(pyo.value(m.T)) / T if free else 1.0
 
     def locate(t):
-        sc = scale()
-        e = ends * sc
-        t = np.clip(np.asarray(t, float), 0.0, e[-1])
-        k = np.clip(np.searchsorted(e, t, side="right") - 1, 0, N - 1)
-        return k, (t - e[k]) / (h[k] * sc), h[k] * sc
+        return locate_in_elements(ends, t, scale())
 
     def combine(bas, values, k):
         """Per time, sum_i bas[:, i] * values at the i-th point of its element."""

@@ -44,11 +44,10 @@ from ocframe.plugin import (
     Transcription,
     add_constraint_family,
     add_pointwise_variables,
-    guess_trajectory,
-    interval_of,
     locate_in_elements,
 )
 from ocframe_std import radau
+from ocframe_std.elements import interpolated_points, point_sets, start_points
 
 
 def _basis(s):
@@ -91,53 +90,11 @@ def _element_rows(n):
     return rows, sym, T, f
 
 
-def _interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):
-    """The interpolated points of both schemes: the composite Gauss rule's times and weights
-    (``quadrature = "gauss"``, at least ``at_least`` points per sub-interval) and dense mode's
-    extra constraint times (dense_points, extra_times), less those that are points already."""
-    T = ctx.duration
-    if opts["quadrature"] == "gauss":
-        g = opts["gauss_points"]
-        if g < 1:
-            raise ctx.error("gauss_points", f"expected a number of points >= 1, given {g}")
-        g = max(g, at_least)
-        x, w = np.polynomial.legendre.leggauss(g)
-        ms = opts["gauss_intervals"]
-        if ms < 1:
-            raise ctx.error("gauss_intervals", f"expected a number of sub-intervals >= 1, given {ms}")
-        # composite rule: ms sub-intervals per element, g points each (a kink of |q' tau| then
-        # costs the rule only its own small sub-interval)
-        s_el = ((np.arange(ms)[:, None] + (x[None, :] + 1) / 2) / ms).ravel()
-        w_el = np.tile(w / 2 / ms, ms)
-        tq = (ends[:-1, None] + s_el[None, :] * h[:, None]).ravel()
-        wq = (w_el[None, :] * h[:, None]).ravel()
-    else:
-        tq, wq = np.zeros(0), np.zeros(0)
-    extra = np.zeros(0)
-    if opts["mode"] == "dense":
-        k = opts["dense_points"]
-        if k > 0:
-            s = np.arange(1, k + 1) / (k + 1)
-            extra = (ends[:-1, None] + s[None, :] * h[:, None]).ravel()
-        if opts["extra_times"]:
-            more = np.atleast_1d(np.asarray(opts["extra_times"], float))
-            if more.min() < 0 or more.max() > T:
-                raise ctx.error("extra_times", f"expected times in [0, {T}]")
-            extra = np.concatenate([extra, more])
-        have = np.concatenate([ctimes, tq])
-        keep = []
-        for t in extra:  # skip times that are points already
-            if np.min(np.abs(have - t)) > 1e-9 * T and all(abs(t - u) > 1e-9 * T for u in keep):
-                keep.append(t)
-        extra = np.asarray(keep)
-    return tq, wq, extra
-
-
 def build(ctx, opts):
     n, T = len(ctx.q), ctx.duration
     frac = _mesh(ctx, opts)
     if opts["scheme"] == "radau":
-        return radau.build(ctx, opts, frac, _interpolated_times)
+        return radau.build(ctx, opts, frac)
     N = len(frac) - 1
     ends = frac * T
     h = np.diff(ends)
@@ -149,7 +106,7 @@ def build(ctx, opts):
     m = pyo.ConcreteModel(name="collocation")
     # No jerk with a free duration: its equations would be nonlinear in T as well.
     add_pointwise_variables(m, P, ctx, names=("q", "qd", "qdd", "tau") + (() if free else ("qddd",)))
-    tq, elem, s, times, weights = _interpolated_points(ctx, opts, ends, h, ctimes)
+    tq, elem, s, times, weights = interpolated_points(ctx, opts, ends, h, ctimes, _simpson)
     lag, integ, slope = _basis(s)
     V = len(elem)
     if free:
@@ -157,7 +114,7 @@ def build(ctx, opts):
     else:
         _fixed_collocation(m, h, n)
     expressions, between = _interpolated_values(m, ctx, frac, h, elem, (lag, integ, slope), P, free)
-    sets = _point_sets(opts, nodes, times, P, len(tq))
+    sets = point_sets(opts, nodes, times, P, len(tq))
     _start_values(m, ctx, ctimes, elem, h, integ, free)
     sample, interpolate = _evaluators(m, ctx, ends, h, free)
     info = {"plugin": "collocation", "scheme": "hermite-simpson", "N": N, "mode": opts["mode"],
@@ -171,25 +128,6 @@ def build(ctx, opts):
     if free:
         tr.duration_var = m.T
     return tr
-
-
-def _interpolated_points(ctx, opts, ends, h, ctimes):
-    """The interpolated points, (time, element): the quadrature times, each one's element and
-    fraction s in it; then every point's time (collocation points first) and quadrature weight."""
-    P, N = len(ctimes), len(h)
-    tq, wq, extra = _interpolated_times(ctx, opts, ends, h, ctimes)
-    vt = np.concatenate([tq, extra])
-    elem = interval_of(ends, vt)
-    s = (vt - ends[elem]) / h[elem]
-    times = np.concatenate([ctimes, vt])
-    weights = np.concatenate([np.zeros(P), wq])
-    if opts["quadrature"] == "simpson":
-        weights[:P] = 0.0
-        for k in range(N):
-            weights[2 * k] += h[k] / 6
-            weights[2 * k + 1] += 2 * h[k] / 3
-            weights[2 * k + 2] += h[k] / 6
-    return tq, elem, s, times, weights
 
 
 def _free_collocation(m, ctx, frac, nodes):
@@ -286,33 +224,19 @@ def _free_interpolated_q(m, ctx, frac, elem, integ):
                               np.arange(V), labels=[ctx.joint_names[j]])
 
 
-def _point_sets(opts, nodes, times, P, n_quadrature):
-    """The point sets of Transcription.sets."""
-    V = len(times) - P
-    allp = np.arange(P + V)
-    by_time = allp[np.argsort(times, kind="stable")]
-    # Dense mode: the collocation points, the dense points and refinement's extra times (the
-    # quadrature points carry the cost only: constraints there would add little between points
-    # already held and make the active sets of bounds degenerate).
-    dense = np.concatenate([np.arange(P), np.arange(P + n_quadrature, P + V)])
-    return {"knots": nodes, "quadrature": np.arange(P, P + n_quadrature) if n_quadrature else np.arange(P),
-            "path": nodes if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
-            "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
+def _simpson(weights, h):
+    """quadrature = "simpson": Simpson's rule on each element's node, midpoint and node."""
+    for k in range(len(h)):
+        weights[2 * k] += h[k] / 6
+        weights[2 * k + 1] += 2 * h[k] / 3
+        weights[2 * k + 2] += h[k] / 6
 
 
 def _start_values(m, ctx, ctimes, elem, h, integ, free):
-    """Start values from the guess at the collocation points (tau by inverse dynamics), and q at
-    the interpolated points when it is a variable."""
-    P, V, J, na = len(ctimes), len(elem), range(len(ctx.q)), len(ctx.tau)
-    q, qd, qdd = guess_trajectory(ctx)(ctimes)
-    tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
-    for p in range(P):
-        for j in J:
-            m.q[p, j].set_value(float(q[p, j]))
-            m.qd[p, j].set_value(float(qd[p, j]))
-            m.qdd[p, j].set_value(float(qdd[p, j]))
-        for a in range(na):
-            m.tau[p, a].set_value(float(tau[p, a]))
+    """Start values at the collocation points (elements.start_points), and q at the interpolated
+    points when it is a variable."""
+    V, J = len(elem), range(len(ctx.q))
+    q, qd = start_points(m, ctx, ctimes)
     if free and V:
         for v in range(V):
             for j in J:

@@ -22,14 +22,8 @@ import pyomo.environ as pyo
 import sympy as sp
 from numpy.polynomial import legendre as _leg
 
-from ocframe.plugin import (
-    Transcription,
-    add_constraint_family,
-    add_pointwise_variables,
-    guess_trajectory,
-    interval_of,
-    locate_in_elements,
-)
+from ocframe.plugin import Transcription, add_constraint_family, add_pointwise_variables, locate_in_elements
+from ocframe_std.elements import interpolated_points, point_sets, start_points
 
 
 def nodes(d):
@@ -94,10 +88,8 @@ def _element_rows(n, D):
     return rows, sym, T, f
 
 
-def build(ctx, opts, frac, interpolated_times):
-    """The Radau transcription on the mesh ``frac`` (element ends as fractions of T);
-    ``interpolated_times(ctx, opts, ends, h, ctimes, g)`` -> (quadrature times, their weights,
-    dense mode's extra constraint times), shared with Hermite-Simpson."""
+def build(ctx, opts, frac):
+    """The Radau transcription on the mesh ``frac`` (element ends as fractions of T)."""
     d = opts["degree"]
     if not isinstance(d, int) or d < 1:
         raise ctx.error("degree", f"expected a polynomial degree >= 1, given {d}")
@@ -117,7 +109,7 @@ def build(ctx, opts, frac, interpolated_times):
     # Gauss-Legendre with at least d + 1 points per sub-interval: exact for a product of two of
     # the element's degree-d interpolants (tau^2, q' tau), whatever gauss_points says.
     g = max(opts["gauss_points"], d + 1)
-    tq, elem, s, times, weights_all = _interpolated_points(ctx, opts, ends, h, ctimes, d, g, interpolated_times)
+    tq, elem, s, times, weights_all = interpolated_points(ctx, opts, ends, h, ctimes, _radau_rule(d), g)
     lag, slope = basis(c, s), basis(c, s, der=1)
     V = len(elem)
     if free:
@@ -125,8 +117,16 @@ def build(ctx, opts, frac, interpolated_times):
     else:
         _fixed_collocation(m, h, D, n)
     expressions, between = _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free)
-    sets = _point_sets(opts, knots, times, P, len(tq))
-    _start_values(m, ctx, ctimes)
+    # The equations of motion hold at every point, point 0 included, although there q'' and tau
+    # enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
+    # they add no condition on the motion (q, q'), so the order of the scheme stays; without them
+    # q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
+    # q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
+    # cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
+    # gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
+    # condition too many on a passive coordinate's row.)
+    sets = point_sets(opts, knots, times, P, len(tq))
+    start_points(m, ctx, ctimes)
     sample, interpolate = _evaluators(m, ctx, ends, h, c, free)
     info = {"plugin": "collocation", "scheme": "radau", "degree": d, "N": N, "mode": opts["mode"],
             "quadrature": opts["quadrature"], "n_points": P + V, "n_collocation_points": P,
@@ -142,21 +142,15 @@ def build(ctx, opts, frac, interpolated_times):
     return tr
 
 
-def _interpolated_points(ctx, opts, ends, h, ctimes, d, g, interpolated_times):
-    """The interpolated points: the quadrature times, each one's element and fraction s in it;
-    then every point's time (collocation points first) and quadrature weight."""
-    P, N = len(ctimes), len(h)
-    tq, wq, extra = interpolated_times(ctx, opts, ends, h, ctimes, g)
-    vt = np.concatenate([tq, extra])
-    elem = interval_of(ends, vt)
-    s = (vt - ends[elem]) / h[elem]
-    times = np.concatenate([ctimes, vt])
-    weights_all = np.concatenate([np.zeros(P), wq])
-    if opts["quadrature"] == "simpson":  # the scheme's own rule on its points: Radau's weights
-        b = weights(d)
-        for k in range(N):
+def _radau_rule(d):
+    """quadrature = "simpson": the scheme's own rule on its points, Radau's weights."""
+    b = weights(d)
+
+    def add(weights_all, h):
+        for k in range(len(h)):
             weights_all[k * d:k * d + d + 1] += h[k] * b
-    return tq, elem, s, times, weights_all
+
+    return add
 
 
 def _free_collocation(m, ctx, frac, D, knots):
@@ -233,40 +227,6 @@ def _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free):
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
     between = {P + v: (d * int(elem[v]) + np.arange(d + 1), lag[v]) for v in range(V)}
     return expressions, between
-
-
-def _point_sets(opts, knots, times, P, n_quadrature):
-    """The point sets of Transcription.sets.
-
-    The equations of motion hold at every point, point 0 included, although there q'' and tau
-    enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
-    they add no condition on the motion (q, q'), so the order of the scheme stays; without them
-    q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
-    q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
-    cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
-    gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
-    condition too many on a passive coordinate's row.)"""
-    V = len(times) - P
-    allp = np.arange(P + V)
-    by_time = allp[np.argsort(times, kind="stable")]
-    dense = np.concatenate([np.arange(P), np.arange(P + n_quadrature, P + V)])
-    return {"knots": knots, "quadrature": np.arange(P, P + n_quadrature) if n_quadrature else np.arange(P),
-            "path": knots if opts["mode"] == "knots" else dense[np.argsort(times[dense], kind="stable")],
-            "initial": np.array([0]), "final": np.array([P - 1]), "all": by_time, "dynamics": np.arange(P)}
-
-
-def _start_values(m, ctx, ctimes):
-    """Start values from the guess at the points (tau by inverse dynamics)."""
-    P, J, na = len(ctimes), range(len(ctx.q)), len(ctx.tau)
-    q, qd, qdd = guess_trajectory(ctx)(ctimes)
-    tau = ctx.model.inverse_dynamics(q, qd, qdd)[:, list(ctx.model.actuated_index)]
-    for p in range(P):
-        for j in J:
-            m.q[p, j].set_value(float(q[p, j]))
-            m.qd[p, j].set_value(float(qd[p, j]))
-            m.qdd[p, j].set_value(float(qdd[p, j]))
-        for a in range(na):
-            m.tau[p, a].set_value(float(tau[p, a]))
 
 
 def _evaluators(m, ctx, ends, h, c, free):

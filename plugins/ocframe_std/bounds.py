@@ -6,33 +6,42 @@ import math
 from ocframe.plugin import Contribution, Option, Plugin, PointwiseConstraint
 
 
-def _per_joint(ctx, opts, key, default):
-    """One bound per actuated joint, from a number, a list (in the order of the actuated joints) or
-    a table joint = value (joints not named get ``default``)."""
+def _is_num(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isnan(x)
+
+
+def per_joint(ctx, opts, key, default, coordinates=False):
+    """One bound per actuated joint (per coordinate of q with ``coordinates``), from a number, a
+    list (in that order) or a table joint = value (joints not named get ``default``, as does an
+    option left at None)."""
     v = opts[key]
-    n = len(ctx.tau)
-    names = ctx.actuated_names
-    passive = (f"; {', '.join(ctx.model.passive_names)} "
-               f"{'is' if len(ctx.model.passive_names) == 1 else 'are'} passive (no torque)"
-               if ctx.model.passive_names else "")
-    if isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v):
+    if coordinates:
+        names, index, what, note = ctx.joint_names, ctx.joint, "coordinate", ""
+    else:
+        names, index, what = ctx.actuated_names, ctx.actuated, "actuated joint"
+        note = (f"; {', '.join(ctx.model.passive_names)} "
+                f"{'is' if len(ctx.model.passive_names) == 1 else 'are'} passive (no torque)"
+                if ctx.model.passive_names else "")
+    n = len(names)
+    if v is None:
+        return [default] * n
+    if _is_num(v):
         return [float(v)] * n
     if isinstance(v, dict):
         out = [default] * n
         for name, x in v.items():
-            out[ctx.actuated(name, key)] = x
+            out[index(name, key)] = x
         v = out
-    if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                          and not math.isnan(x) for x in v):
+    if not isinstance(v, list) or not all(_is_num(x) for x in v):
         raise ctx.error(key, f"expected a number, a list or a table joint = number (not nan), given {v!r}")
     if len(v) != n:
-        raise ctx.error(key, f"expected a number or {n} numbers, one per actuated joint "
-                             f"({', '.join(names)}){passive}; given {len(v)} numbers")
+        raise ctx.error(key, f"expected a number or {n} numbers, one per {what} "
+                             f"({', '.join(names)}){note}; given {len(v)} numbers")
     return [float(x) for x in v]
 
 
 def build_torque(ctx, opts):
-    lo, hi = _per_joint(ctx, opts, "lower", -math.inf), _per_joint(ctx, opts, "upper", math.inf)
+    lo, hi = per_joint(ctx, opts, "lower", -math.inf), per_joint(ctx, opts, "upper", math.inf)
     if not ctx.tau:
         raise ctx.error("lower", "the model has no actuated joint: there is no torque to bound")
     for j, a, b in zip(ctx.actuated_names, lo, hi):

@@ -4,30 +4,7 @@ from __future__ import annotations
 import math
 
 from ocframe.plugin import Contribution, Option, Plugin, PointwiseConstraint
-
-
-def _is_num(x):
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isnan(x)
-
-
-def _per_joint(ctx, opts, key, default):
-    """One bound per coordinate of q from a number, a list (in q order) or a table joint = number."""
-    v, n = opts[key], len(ctx.joint_names)
-    if v is None:
-        return [default] * n
-    if _is_num(v):
-        return [float(v)] * n
-    if isinstance(v, dict):
-        out = [default] * n
-        for name, x in v.items():
-            out[ctx.joint(name, key)] = x
-        v = out
-    if not isinstance(v, list) or not all(_is_num(x) for x in v):
-        raise ctx.error(key, f"expected a number, a list or a table joint = number (not nan), given {v!r}")
-    if len(v) != n:
-        raise ctx.error(key, f"expected a number or {n} numbers, one per coordinate "
-                             f"({', '.join(ctx.joint_names)}); given {len(v)} numbers")
-    return [float(x) for x in v]
+from ocframe_std.bounds import per_joint
 
 
 def build(ctx, opts):
@@ -39,7 +16,8 @@ def build(ctx, opts):
             j = ctx.joint(name, "limits")
             lo[j], hi[j] = a, b
     else:
-        lo, hi = _per_joint(ctx, opts, "lower", -math.inf), _per_joint(ctx, opts, "upper", math.inf)
+        lo, hi = (per_joint(ctx, opts, "lower", -math.inf, coordinates=True),
+                  per_joint(ctx, opts, "upper", math.inf, coordinates=True))
     scales = ctx.angle_scale(opts["unit"])
     rows, lower, upper, labels, units = [], [], [], [], []
     for j, name in enumerate(ctx.joint_names):

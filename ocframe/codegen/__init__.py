@@ -30,10 +30,10 @@ and reverse derivatives), :mod:`~ocframe.codegen.source` (the generated Python m
 (:func:`compile_family`, :func:`cached_family` and the :class:`Family` they return) and
 :mod:`~ocframe.codegen.cache` (the disk cache: directory, keys, loading).
 """
-from ocframe.codegen.cache import cache_dir, family_key
+from ocframe.codegen.cache import cache_dir, family_key, files_digest
 from ocframe.codegen.cbuild import c_source
 from ocframe.codegen.family import Family, cached_family, compile_family
 from ocframe.codegen.source import CODE_VERSION, generate_source
 
 __all__ = ["CODE_VERSION", "Family", "c_source", "cache_dir", "cached_family", "compile_family", "family_key",
-           "generate_source"]
+           "files_digest", "generate_source"]

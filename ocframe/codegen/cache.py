@@ -2,6 +2,7 @@
 running a source that could not be written)."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
@@ -65,21 +66,24 @@ def _tree_digest(exprs) -> str:
     return ",".join(memo[e] for e in exprs)
 
 
-_SOURCE_DIGEST = None
 # The modules whose text shapes the generated code (Python and C) and how it is loaded.
 _GENERATOR = ("tape.py", "source.py", "cbuild.py", "cache.py")
+
+
+@functools.lru_cache(maxsize=None)
+def files_digest(directory: str, names: tuple) -> str:
+    """A digest of the text of the files ``names`` in ``directory`` (once per process): a cache key
+    part that changes when the code that made the cached thing is edited."""
+    h = hashlib.sha256()
+    for name in names:
+        h.update((Path(directory) / name).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _source_digest() -> str:
     """A digest of the generator's modules: in a development checkout, editing the generator
     invalidates the cache even when CODE_VERSION was not bumped."""
-    global _SOURCE_DIGEST
-    if _SOURCE_DIGEST is None:
-        h = hashlib.sha256()
-        for name in _GENERATOR:
-            h.update((Path(__file__).parent / name).read_bytes())
-        _SOURCE_DIGEST = h.hexdigest()[:16]
-    return _SOURCE_DIGEST
+    return files_digest(str(Path(__file__).parent), _GENERATOR)
 
 
 def load_module(path: Path, key: str):

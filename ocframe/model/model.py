@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ocframe.codegen import Family, cached_family
+from ocframe.codegen import Family, cached_family, files_digest
 from ocframe.core.errors import OcframeError
 from ocframe.model.dynamics import Dynamics
 from ocframe.model.schema import ROOT_COORDINATES, Link, read_model_file, validate
@@ -299,17 +299,10 @@ class Model:
         return "\n".join(lines)
 
 
-_DERIVATION_VERSION = None
 # The modules whose text shapes the derived expressions.
 _DERIVATION = ("dynamics.py", "model.py")
 
 
 def _derivation_version() -> str:
     """A digest of the derivation's source: editing it invalidates the model-level cache."""
-    global _DERIVATION_VERSION
-    if _DERIVATION_VERSION is None:
-        h = hashlib.sha256()
-        for name in _DERIVATION:
-            h.update((Path(__file__).parent / name).read_bytes())
-        _DERIVATION_VERSION = h.hexdigest()[:16]
-    return _DERIVATION_VERSION
+    return files_digest(str(Path(__file__).parent), _DERIVATION)

@@ -124,14 +124,15 @@ def cmd_solve(args):
     path = Path(args.problem) if args.problem else main_problem()
     if not path.exists():
         raise OcframeError(f"problem file {path} does not exist")
-    problem = load_problem(path, parse_overrides(args.set))
+    overrides = parse_overrides(args.set)
+    problem = load_problem(path, overrides)
     out = Path(args.out or Path("results") / problem.name)
     try:  # before the solve: a bad --out must not cost the result
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OcframeError(f"--out {out}: cannot create the output directory ({exc.strerror}); "
                            "give a directory path that can be created") from None
-    from ocframe.sweep.multistart import starts_options, summary_line
+    from ocframe.sweep.multistart import solve_starts, starts_options, summary_line
 
     count, _, _ = starts_options(problem, args.starts)
     if args.scheduler and count < 2:
@@ -142,9 +143,7 @@ def cmd_solve(args):
     workers = None if args.no_plots or count > 1 else figure_workers(getattr(problem, "model_path", None))
     try:
         if count > 1:
-            from ocframe.sweep.multistart import solve_starts
-
-            sol = solve_starts(path, parse_overrides(args.set), count, scheduler=args.scheduler,
+            sol = solve_starts(path, overrides, count, scheduler=args.scheduler,
                                starts_dir=out / "starts")
             workers = None if args.no_plots else figure_workers(getattr(problem, "model_path", None))
         else:

@@ -14,7 +14,6 @@ K = 1 is not this module's: ``ocframe solve`` then solves in its own process, as
 """
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import sys
@@ -27,7 +26,8 @@ from ocframe.core.errors import OcframeError
 from ocframe.problem.files import load_problem
 from ocframe.results.solution import Solution
 from ocframe.sweep.executors import dask_executor, failed_summary, problem_bundle, process_pool, write_start
-from ocframe.sweep.tables import IPOPT_STATUS, fmt, num
+from ocframe.sweep.starts import best_start
+from ocframe.sweep.tables import IPOPT_STATUS, fmt
 
 #: Defaults of [starts] sd_deg, as for a sweep file's [starts].
 SD_DEG = 10.0
@@ -50,18 +50,6 @@ def starts_options(problem, count=None, sd_deg=None, time_limit=None) -> tuple[i
     sd = float(spec.get("sd_deg", SD_DEG) if sd_deg is None else sd_deg)
     limit = spec.get("time_limit") if time_limit is None else time_limit
     return count, sd, limit
-
-
-def best_start(starts: list[dict]) -> dict | None:
-    """The start kept: among the saved ones, success first, then the lowest J (ties: the lower start)."""
-    saved = [s for s in starts if s.get("dir")]
-    if not saved:
-        return None
-    pool = [s for s in saved if s["success"]] or saved
-    j_min = min(num(s["J"], math.inf) for s in pool)
-    tie = 1e-9 * max(1.0, abs(j_min)) if math.isfinite(j_min) else 0.0
-    return min((s for s in pool if num(s["J"], math.inf) <= j_min + tie or not math.isfinite(j_min)),
-               key=lambda s: s["start"])
 
 
 def _j(v) -> str:

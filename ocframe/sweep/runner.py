@@ -39,13 +39,12 @@ from __future__ import annotations
 import heapq
 import itertools
 import json
-import math
 import os
 import shutil
 import sys
 from pathlib import Path
 
-from ocframe.analysis.optima import Tolerances
+from ocframe.analysis.optima import Tolerances, group
 from ocframe.core.errors import OcframeError
 from ocframe.problem.files import load_problem
 from ocframe.results.solution import Solution
@@ -59,7 +58,8 @@ from ocframe.sweep.executors import (
 )
 from ocframe.sweep.progress import Counts, Display
 from ocframe.sweep.spec import Point, Sweep, load_sweep, positive, sweep_points
-from ocframe.sweep.tables import IPOPT_STATUS, fmt, num, point_line, status_text, write_table
+from ocframe.sweep.starts import best_start
+from ocframe.sweep.tables import IPOPT_STATUS, fmt, point_line, status_text, write_table
 
 __all__ = ["load_sweep", "run_sweep", "sweep_points"]
 
@@ -92,8 +92,6 @@ class _State:
 def _finish_point(st: _State, tol: Tolerances):
     """Pick the best start, copy it as the point's own solution, return the point record; the
     record's sweep.optima groups the starts into distinct local optima (ocframe.analysis.optima)."""
-    from ocframe.analysis.optima import group
-
     p = st.point
     starts = [st.summaries[k] for k in sorted(st.summaries)]
     saved = [s for s in starts if s["dir"]]
@@ -106,12 +104,7 @@ def _finish_point(st: _State, tol: Tolerances):
         rec = {"error": errors, "sweep": info, "success": False}
         (p.dir / "errors.json").write_text(json.dumps(rec, indent=1))
         return rec
-    # success first, then the lowest J; J equal to 1e-9 (relative) is a tie, won by the lower start
-    pool = [s for s in saved if s["success"]] or saved
-    j_min = min(num(s["J"], math.inf) for s in pool)
-    tol = 1e-9 * max(1.0, abs(j_min)) if math.isfinite(j_min) else 0.0
-    best = min((s for s in pool if num(s["J"], math.inf) <= j_min + tol or not math.isfinite(j_min)),
-               key=lambda s: s["start"])
+    best = best_start(starts)
     info["best_start"] = best["start"]
     src = Path(best["dir"])
     d = json.loads((src / "solution.json").read_text())

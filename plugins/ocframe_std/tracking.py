@@ -106,17 +106,15 @@ def build(ctx, opts):
                     for c, (expr, _, _) in quantities.items() if weights[c] != 0.0)
     terms = [Integral("J_track", integrand)]
     report = _report(quantities, times, record, weights)
-    contrib, other_report = _with_other(ctx, opts, terms)
-    contrib.report = _all_reports([report] + ([other_report] if other_report is not None else []))
+    contrib, other_report = with_other(ctx, opts, terms)
+    contrib.report = all_reports([report] + ([other_report] if other_report is not None else []))
     return contrib
 
 
 def _record(ctx, opts):
     """The record read and checked: (its path, {file column: quantity}, its times, {column:
     values}, whether its angles are in degrees)."""
-    path = Path(opts["file"])
-    if not path.is_absolute():
-        path = Path(getattr(ctx, "problem_dir", ".")) / path
+    path = problem_path(ctx, opts["file"])
     wanted, mapping = _columns_option(ctx, opts["columns"])
     header = {}
     times, data = read_record(path, opts["time"], wanted, who="tracking", header=header, fixes={
@@ -169,9 +167,17 @@ def _report(quantities, times, record, weights):
     return report
 
 
-def _with_other(ctx, opts, terms):
-    """Option 'with': J_track's terms and the other cost's (times with_weight) as one
-    Contribution, and the other cost's report (None: none)."""
+def problem_path(ctx, file):
+    """A file named in the problem file: relative to the problem file's folder."""
+    path = Path(file)
+    return path if path.is_absolute() else Path(getattr(ctx, "problem_dir", ".")) / path
+
+
+def with_other(ctx, opts, terms, itself="list every column in one record"):
+    """Option 'with': the criterion's terms and the other cost's (times with_weight) as one
+    Contribution, and the other cost's report (None: none). ``ctx.plugin`` names the criterion
+    (tracking, marker-tracking); ``itself`` is the fix when 'with' names it again."""
+    who = ctx.plugin
     if opts["with_weight"] < 0:
         raise ctx.error("with_weight", f"expected a weight >= 0, given {opts['with_weight']}")
     other = opts["with"]
@@ -182,27 +188,27 @@ def _with_other(ctx, opts, terms):
     if not isinstance(name, str):
         raise ctx.error("with", "expected a table naming the other cost, e.g. "
                                 "with = { plugin = \"mixed\", alpha = 0.01 }")
-    if name == "tracking":
-        raise ctx.error("with", "tracking cannot be composed with itself; list every column in one record")
+    if name == who:
+        raise ctx.error("with", f"{who} cannot be composed with itself; {itself}")
     plugin = load_plugin("costs", name)
-    ctx.plugin = name  # its errors name it, not tracking
+    ctx.plugin = name  # its errors name it, not the criterion
     try:
-        o = plugin.build(ctx, check_options(plugin, other, f"tracking, option 'with' ({name})"))
+        o = plugin.build(ctx, check_options(plugin, other, f"{who}, option 'with' ({name})"))
     finally:
-        ctx.plugin = "tracking"
+        ctx.plugin = who
     for term in o.terms:
         term.coefficient *= opts["with_weight"]
     return Contribution(terms=terms + o.terms, constraints=o.constraints, auxiliaries=o.auxiliaries), o.report
 
 
-def _all_reports(reports):
-    def all_reports(sol, traj):
+def all_reports(reports):
+    def report(sol, traj):
         out = {}
         for r in reports:
             out.update(r(sol, traj))
         return out
 
-    return all_reports
+    return report
 
 
 plugin = Plugin(

@@ -99,7 +99,7 @@ def build(ctx, opts):
                                 "problem duration = <s> (the record's length)")
     path, mapping, times, data, degrees = _record(ctx, opts)
     quantities = _quantities(ctx, list(data), mapping, path)
-    weights = _weights(ctx, opts, data)
+    weights = weights_option(ctx, opts["weights"], data)
     scale = [math.pi / 180 if (degrees and angular) else 1.0 for _, _, angular in quantities.values()]
     record = {c: data[c] * f for c, f in zip(data, scale)}
     integrand = sum(weights[c] * (expr - hinge_interpolant(ctx.t, times, record[c])) ** 2
@@ -136,15 +136,15 @@ def _record(ctx, opts):
     return path, mapping, times, data, degrees
 
 
-def _weights(ctx, opts, data):
-    """Option 'weights' checked: w_c per tracked column, 1 where not given."""
-    given = opts["weights"] or {}
+def weights_option(ctx, given, tracked, what="column"):
+    """Option 'weights' checked: w_c per tracked column (or marker: ``what``), 1 where not given."""
+    given = given or {}
     for name in given:
-        if name not in data:
-            raise ctx.error("weights", f"{name!r} is not a tracked column (they are {', '.join(data)}); "
-                                       "give weights = { <column> = <number> } for tracked columns")
+        if name not in tracked:
+            raise ctx.error("weights", f"{name!r} is not a tracked {what} (they are {', '.join(tracked)}); "
+                                       f"give weights = {{ <{what}> = <number> }} for tracked {what}s")
     weights = {}
-    for c in data:
+    for c in tracked:
         w = given.get(c, 1.0)
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
             raise ctx.error("weights", f"{c} = {w!r}: expected a number >= 0")

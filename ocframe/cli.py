@@ -1,4 +1,4 @@
-"""The ocframe command line: plugins, model, solve, sweep, plot, check (docs/cli.md)."""
+"""The ocframe command line: plugins, model, solve, sweep, plot, report, check (docs/cli.md)."""
 from __future__ import annotations
 
 import argparse
@@ -153,6 +153,10 @@ def cmd_solve(args):
         sol.save(out)
         if not args.no_plots:
             draw_figures(out, workers)
+        if args.report:
+            from ocframe.reports.html import write_report
+
+            print(f"report: {write_report(out, problem_file=path)}", file=sys.stderr)
     finally:
         # Waited for: left running (wait=False), the pool's manager thread can close its wake-up
         # pipe just as the interpreter's exit hook writes to it (Python 3.11 checks the pipe without
@@ -255,6 +259,14 @@ def cmd_plot(args):
         print(f)
 
 
+def cmd_report(args):
+    from ocframe.reports.html import report
+
+    if args.problem and not Path(args.problem).is_file():
+        raise OcframeError(f"--problem {args.problem}: no such file; give the problem file the solution was solved from")
+    print(report(Path(args.dir), problem_file=args.problem))
+
+
 def cmd_sweep(args):
     from ocframe.sweep.runner import run_sweep
 
@@ -314,6 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="with --starts K >= 2: run the starts on the Dask scheduler at ADDRESS (tcp://host:8786), "
                         "or 'local' for a LocalCluster on this machine; default a local process pool")
+    s.add_argument("--report", action="store_true",
+                   help="also write report.html, the interactive report (ocframe report), after solving")
     s.set_defaults(fn=cmd_solve)
     s = sub.add_parser("sweep", help="solve a grid of parameter values",
                        description="Solve a problem file at every point of a grid of its [parameters] "
@@ -340,6 +354,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("dir", help="the solution's directory (with solution.json and trajectory.csv)")
     s.add_argument("--no-gif", action="store_true", help="skip the animation (the slowest figure)")
     s.set_defaults(fn=cmd_plot)
+    s = sub.add_parser("report", help="the interactive HTML report of a saved solution or a sweep",
+                       description="Write report.html into a saved solution's directory: one self-contained "
+                                   "page (it opens offline in any browser) with the stick figure animated "
+                                   "under a time slider, the joint angles, torques, contact forces and power "
+                                   "on the same cursor, and the costs, violations and physics report as "
+                                   "tables. For a sweep directory: every point's report and index.html, "
+                                   "which links them and maps the local optima. Prints the page's path.")
+    s.add_argument("dir", help="the solution's directory (written by ocframe solve), or a sweep's (by ocframe sweep)")
+    s.add_argument("--problem", metavar="FILE",
+                   help="the problem file to show in the report (default: the .toml file in DIR, if there is one)")
+    s.set_defaults(fn=cmd_report)
     s = sub.add_parser("check", help="run every checker on a saved solution",
                        description="Run every installed checker (the physics report, the PMP bang-off-bang "
                                    "report) on a saved solution.")

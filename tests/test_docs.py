@@ -147,7 +147,7 @@ def test_command(item):
         sweep = load_sweep(path)
         first = {k: v[0] for k, v in sweep.grid.items()}
         load_problem(sweep.problem, {**sweep.fixed, **first})
-    elif args.cmd in ("plot", "check"):
+    elif args.cmd in ("plot", "check", "report"):
         d = Path(args.dir)
         made = _outputs(page)
         assert any(d == o or o in d.parents for o in made), \

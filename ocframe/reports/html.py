@@ -30,7 +30,7 @@ from ocframe.core.errors import OcframeError
 from ocframe.model.physics import summary_lines
 from ocframe.reports.common import COMPARE_COLORS, GROUP_COLORS, GROUP_LABELS, held_points, load_model_quietly
 from ocframe.reports.scene import _group, stick_segments
-from ocframe.results.solution import Solution, jsonable
+from ocframe.results.solution import Solution, jsonable, register_report_view
 
 #: At most this many frames of the stick figure: enough for a smooth slider, a small page.
 MAX_FRAMES = 241
@@ -511,7 +511,7 @@ def write_index(sweep_dir, reports=True) -> Path:
 <h1>Sweep {html.escape(name)}</h1>
 <h2>Points</h2><ul>{links}</ul>
 <h2>Map of local optima</h2>{_div("ocf-optima", _optima_plot(points))}
-<h2>Table</h2>{_table(header, rows, "sweep")}
+<h2>Table</h2><div style='overflow-x:auto'>{_table(header, rows, "sweep")}</div>
 </body></html>
 """
     path = sweep_dir / "index.html"
@@ -526,3 +526,6 @@ def report(directory, problem_file=None) -> Path:
     if directory.is_dir() and not (directory / "solution.json").exists() and (directory / "table.csv").exists():
         return write_index(directory)
     return write_report(directory, problem_file)
+
+
+register_report_view(report_page)  # a Solution in a notebook shows its report once this module is imported

@@ -81,7 +81,13 @@ class Solution:
         rows += [("WARNING", w) for w in self.extra.get("warnings", []) or []]
         body = "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}</th>"
                        f"<td style='text-align:left'>{html.escape(str(v))}</td></tr>" for k, v in rows)
-        return f"<table>{body}</table>"
+        report = _report_document(self)
+        # The report is a whole page (its own plotly.js, script and styles): in an iframe it runs
+        # apart from the notebook's page, whose styles and scripts it would otherwise meet.
+        frame = ("" if report is None else
+                 f"<iframe srcdoc=\"{html.escape(report, quote=True)}\" sandbox=\"allow-scripts\" "
+                 "style='width:100%;height:900px;border:1px solid #ddd' title='ocframe report'></iframe>")
+        return f"<table>{body}</table>{frame}"
 
     def __post_init__(self):
         if not self.actuated_names:
@@ -268,6 +274,31 @@ class Solution:
             saved[n] = rows[n]
         sol._saved = saved
         return sol
+
+
+#: The function that draws a Solution's report (Solution -> one HTML document) for ``_repr_html_``.
+#: The report lives in ocframe.reports, a layer above this one that this module must not import;
+#: ocframe.reports.html registers it here when it is imported.
+_REPORT_VIEW = []
+
+
+def register_report_view(render) -> None:
+    """Have a notebook show ``render(solution)`` (an HTML document) under every Solution's summary."""
+    _REPORT_VIEW[:] = [render]
+
+
+def _report_document(sol):
+    """The report a notebook shows under the summary: the registered view's, else the report.html
+    saved next to a loaded solution (``ocframe report``), else none."""
+    if _REPORT_VIEW:
+        try:
+            return _REPORT_VIEW[0](sol)
+        except Exception as exc:  # a report that cannot be drawn must not cost the summary
+            return f"<p>No report: {html.escape(type(exc).__name__)}: {html.escape(str(exc))}</p>"
+    directory = getattr(sol, "directory", None)
+    if directory is not None and (Path(directory) / "report.html").is_file():
+        return (Path(directory) / "report.html").read_text(encoding="utf-8")
+    return None
 
 
 def write_sto(path, times, columns: dict, name: str = "ocframe") -> Path:

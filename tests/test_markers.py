@@ -287,3 +287,51 @@ def test_refuses_a_file_that_is_not_c3d(tmp_path):
     (tmp_path / "trial.c3d").write_text("not a c3d\n")
     with pytest.raises(OcframeError, match=r"trial\.c3d is not a C3D file"):
         ocframe.build(ocframe.load_problem(arm_problem(tmp_path)))
+
+
+# -- the handstand example (examples/handstand/markers.toml, docs/tracking.md) --------------------
+
+HANDSTAND = ROOT / "examples" / "handstand"
+
+
+@pytest.fixture
+def markers_c3d(monkeypatch):
+    monkeypatch.syspath_prepend(str(HANDSTAND))  # the script imports tracking_record beside it
+    import markers_c3d
+
+    return markers_c3d
+
+
+def test_example_trial_is_what_its_script_makes(markers_c3d):
+    """The committed markers.c3d is the script's trial of the committed truth; its markers lie on the
+    model's points of that truth (within the noise), mapped by markers.toml's plane and offset."""
+    import tomllib
+
+    times, labels, lab, lost = markers_c3d.trial(markers_c3d.truth())
+    t, file_labels, pos, unit = read_c3d(HANDSTAND / "markers.c3d")
+    assert file_labels == labels and unit == "mm" and np.allclose(t, times)
+    missing = lost | np.isnan(lab).any(axis=-1)
+    assert np.array_equal(np.isnan(pos).any(axis=-1), missing) and missing.sum() == 11 + 6
+    assert np.allclose(pos[~missing], lab[~missing] / 1000.0, rtol=0, atol=1e-6)
+    cost = tomllib.loads((HANDSTAND / "markers.toml").read_text())["cost"]
+    assert cost["markers"] == markers_c3d.MARKERS
+    xy = to_plane(pos, plane_axes(cost["plane"])) - np.asarray(cost["offset"])
+    truth = markers_c3d.truth()
+    k = np.flatnonzero(np.isclose(times, cost["window"][0]))[0] + np.arange(len(truth.t))
+    model = ocframe.load_model(HANDSTAND / "gymnast.toml")
+    for m, point in cost["markers"].items():
+        d = xy[k, labels.index(m)] - model.point(point, truth.q)
+        seen = ~np.isnan(d[:, 0])
+        assert np.sqrt(np.mean(d[seen] ** 2)) < 2e-3 and np.max(np.abs(d[seen])) < 5e-3  # noise sd 1 mm
+
+
+@pytest.mark.slow
+def test_example_recovers_the_handstand(markers_c3d):
+    """markers.toml (nine markers, 1 mm noise, gaps) gives back the optimum the trial was made from:
+    every joint within 0.5 deg rms (the documented figures), the markers fitted to about the noise."""
+    sol = ocframe.solve(HANDSTAND / "markers.toml")
+    assert sol.success
+    truth = markers_c3d.truth()
+    err = np.asarray(sol.trajectory(truth.t)["q"]) - truth.q
+    assert np.all(np.degrees(np.sqrt(np.mean(err ** 2, axis=0))) < 0.5), np.degrees(err).std(axis=0)
+    assert 0.5e-3 < sol.costs["marker_rms"] < 1.5e-3

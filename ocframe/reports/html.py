@@ -215,9 +215,10 @@ def _div(div_id, fig) -> str:
 
 # ---------------------------------------------------------------------------------- tables
 def _table(header, rows, cls="") -> str:
-    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header or [])
     body = "".join("<tr>" + "".join(f"<td>{_cell(v)}</td>" for v in r) + "</tr>" for r in rows)
-    return f"<table class='{cls}'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return (f"<table class='{cls}'>" + (f"<thead><tr>{head}</tr></thead>" if header else "")
+            + f"<tbody>{body}</tbody></table>")
 
 
 def _cell(v) -> str:
@@ -304,7 +305,7 @@ def _summary_table(sol) -> str:
             ("duration", f"{sol.duration:.4g} s"),
             ("parameters", ", ".join(f"{k} = {v}" for k, v in (sol.parameters or {}).items()))]
     rows += [("WARNING", w) for w in sol.extra.get("warnings", []) or []]  # the phases' included
-    return _table(["", ""], rows, "summary")
+    return _table(None, rows, "summary")
 
 
 # ------------------------------------------------------------------------------------ page
@@ -367,6 +368,7 @@ SCRIPT = """
   slider.addEventListener('input', function () { stop(); show(parseInt(slider.value, 10)); });
   button.addEventListener('click', function () { timer === null ? play() : stop(); });
   window.ocfShow = show;
+  show(0);
 })();
 """
 

@@ -335,3 +335,15 @@ def test_example_recovers_the_handstand(markers_c3d):
     err = np.asarray(sol.trajectory(truth.t)["q"]) - truth.q
     assert np.all(np.degrees(np.sqrt(np.mean(err ** 2, axis=0))) < 0.5), np.degrees(err).std(axis=0)
     assert 0.5e-3 < sol.costs["marker_rms"] < 1.5e-3
+
+
+def test_refuses_an_unknown_unit(tmp_path):
+    write_c3d(tmp_path / "trial.c3d", ["ELB", "WRI"], trial()[1], unit="in")
+    with pytest.raises(OcframeError) as exc:
+        ocframe.build(ocframe.load_problem(arm_problem(tmp_path)))
+    for w in ["trial.c3d", "POINT:UNITS is 'in'", 'units = "mm"']:
+        assert w in str(exc.value), (w, str(exc.value))
+    # the option speaks for the file
+    p = arm_problem(tmp_path)
+    p.write_text(p.read_text().replace("[guess]", 'units = "mm"\n[guess]'))
+    ocframe.build(ocframe.load_problem(p))

@@ -100,11 +100,11 @@ def window_frames(times, window, duration, *, who="marker-tracking", where=""):
     tol = 1e-9 * max(1.0, abs(times[-1]))
     t0, t1 = (times[0], times[-1]) if window is None else window
     if t0 < times[0] - tol or t1 > times[-1] + tol:
-        raise OcframeError(f"{who}, option 'window': [{t0:g}, {t1:g}] s is outside {where}'s time range "
+        raise OcframeError(f"plugin {who!r}, option 'window': [{t0:g}, {t1:g}] s is outside {where}'s time range "
                            f"[{times[0]:g}, {times[-1]:g}] s; give window = [t0, t1] within it")
     T = duration
     if abs((t1 - t0) - T) > 1e-9 * max(1.0, T):
-        raise OcframeError(f"{who}, option 'window': [{t0:g}, {t1:g}] s lasts {t1 - t0:g} s but the problem's duration "
+        raise OcframeError(f"plugin {who!r}, option 'window': [{t0:g}, {t1:g}] s lasts {t1 - t0:g} s but the problem's duration "
                            f"is {T:g} s; give window = [{t0:g}, {t0 + T:g}] or set duration = {t1 - t0:g}")
     lo = max(int(np.searchsorted(times, t0 + tol, side="right")) - 1, 0)
     hi = min(int(np.searchsorted(times, t1 - tol, side="left")) + 1, len(times))

@@ -167,6 +167,14 @@ def test_reader_plane_mapping_of_a_file(tmp_path):
     assert np.allclose(to_plane(pos, plane_axes(["Y", "+x"])), [[[2.0, 1.0]], [[5.0, 4.0]]])
 
 
+def test_reader_more_than_255_markers(tmp_path):
+    """A file of 300 markers: ezc3d writes labels 256 on in POINT:LABELS2; all are read, in order."""
+    labels = [f"M{k}" for k in range(300)]
+    xyz = np.random.default_rng(1).normal(size=(3, 300, 3))
+    _, read, pos, _ = read_c3d(write_c3d(tmp_path / "big.c3d", labels, xyz, unit="m"))
+    assert read == labels and np.allclose(pos, xyz, rtol=0, atol=1e-6)
+
+
 AXIS = st.sampled_from(["x", "y", "z"])
 SIGN = st.sampled_from(["", "+", "-"])
 
@@ -347,3 +355,15 @@ def test_refuses_an_unknown_unit(tmp_path):
     p = arm_problem(tmp_path)
     p.write_text(p.read_text().replace("[guess]", 'units = "mm"\n[guess]'))
     ocframe.build(ocframe.load_problem(p))
+
+
+def test_with_another_cost(tmp_path):
+    """with = another cost: J = J_markers + with_weight * J_other, both reported."""
+    write_c3d(tmp_path / "trial.c3d", ["ELB", "WRI"], trial()[1])
+    p = arm_problem(tmp_path)
+    p.write_text(p.read_text().replace("[guess]", 'with = { plugin = "sthenic", weights = [1.0, 1.0] }\n'
+                                                  "with_weight = 1e-6\n[guess]"))
+    sol = ocframe.solve(p)
+    assert sol.success
+    assert sol.costs["J"] == pytest.approx(sol.costs["J_markers"] + 1e-6 * sol.costs["J_s"], rel=1e-9)
+    assert sol.costs["J_s"] > 0 and sol.costs["marker_rms"] < 1e-2

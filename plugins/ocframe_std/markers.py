@@ -5,7 +5,7 @@ J_markers = integral of sum_m w_m k_m(t) |p_m(q(t)) - r_m(t)|^2 dt / integral of
 the weighted mean squared distance (m^2) between each model point p_m and its marker r_m over the
 window, so that sqrt(J_markers) is an rms distance. The file is read with ezc3d: its markers
 (POINT:LABELS), their positions in the file's unit (POINT:UNITS, converted to metres), frame k at
-time (first frame + k) / POINT:RATE. Two of its three axes, ``plane``, span the model's sagittal
+time (first frame + k) / frame rate. Two of its three axes, ``plane``, span the model's sagittal
 plane: the first becomes the model's x (horizontal), the second its y (vertical), each with a sign
 ("-x": the model's x is the lab's -x); the third is dropped. ``offset`` is the lab position (in
 the plane, metres) of the model's origin, subtracted from every marker.
@@ -73,7 +73,9 @@ def read_c3d(path, *, units=None, who="marker-tracking"):
     except (OSError, RuntimeError, ValueError) as exc:
         raise OcframeError(f"{where} is not a C3D file ezc3d reads ({exc}); give a C3D file") from None
     point = c3d["parameters"]["POINT"]
-    labels = [str(s).strip() for s in point["LABELS"]["value"]] if "LABELS" in point else []
+    # a file of more than 255 markers goes on in LABELS2, LABELS3, ... (the C3D standard's limit)
+    labels = [str(s).strip() for key in ["LABELS"] + [f"LABELS{k}" for k in range(2, 100)] if key in point
+              for s in point[key]["value"]]
     pts = np.asarray(c3d["data"]["points"], float)
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not labels or pts.ndim != 3 or pts.shape[2] < 2 or not rate > 0:

@@ -25,8 +25,10 @@ import time
 import numpy as np
 import pyomo.environ as pyo
 import scipy.sparse as sps
+from pyomo.common.numeric_types import native_numeric_types
 from pyomo.contrib.pynumero.interfaces.nlp import NLP
 from pyomo.core.expr.calculus.derivatives import Modes, differentiate
+from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 from pyomo.core.expr.visitor import identify_variables
 from pyomo.repn.standard_repn import generate_standard_repn
 
@@ -89,7 +91,11 @@ class OcframeNLP(NLP):
             if obj.fixed:
                 return [], [], float(pyo.value(obj))
             return [self._col[id(obj)]], [1.0], 0.0
-        repn = generate_standard_repn(obj.expr if hasattr(obj, "expr") else obj, compute_values=True)
+        expr = obj.expr if hasattr(obj, "expr") else obj
+        quick = self._resolve_linear(expr)
+        if quick is not None:
+            return quick
+        repn = generate_standard_repn(expr, compute_values=True)
         if not repn.is_linear():
             raise ValueError(f"family input {obj} is not linear in the model's variables")
         cols, coefs, const = [], [], float(pyo.value(repn.constant))
@@ -100,6 +106,37 @@ class OcframeNLP(NLP):
                 cols.append(self._col[id(v)])
                 coefs.append(float(c))
         return cols, coefs, const
+
+    def _resolve_linear(self, expr):
+        """_resolve_anew's answer for a sum of variables with constant coefficients (a
+        LinearExpression, a MonomialTermExpression) read off its terms, None for anything else:
+        the collocation's interpolants are thousands of these, and generate_standard_repn took
+        most of a dense NLP's set-up resolving them. The same columns, coefficients and constant
+        as generate_standard_repn (a variable twice: its coefficients summed)."""
+        if isinstance(expr, LinearExpression):
+            terms = expr.args
+        elif isinstance(expr, MonomialTermExpression):
+            terms = (expr,)
+        else:
+            return None
+        coefs, const = {}, 0.0
+        for term in terms:
+            if term.__class__ in native_numeric_types:
+                const += term
+                continue
+            if isinstance(term, MonomialTermExpression):
+                c, v = term.args
+                if c.__class__ not in native_numeric_types:
+                    return None
+            elif getattr(term, "is_variable_type", lambda: False)():
+                c, v = 1, term
+            else:
+                return None
+            if v.fixed:
+                const += c * v.value
+            else:
+                coefs[id(v)] = coefs.get(id(v), 0) + c
+        return [self._col[k] for k in coefs], [float(c) for c in coefs.values()], float(const)
 
     @staticmethod
     def _family_intact(con, fd):

@@ -47,7 +47,7 @@ from ocframe.plugin import (
     locate_in_elements,
 )
 from ocframe_std import radau
-from ocframe_std.elements import interpolated_points, point_sets, start_points
+from ocframe_std.elements import interpolated_points, linear, point_sets, rows_of, start_points
 
 
 def _basis(s):
@@ -140,12 +140,13 @@ def _free_collocation(m, ctx, frac, nodes):
     rows, sym, Tsym, fsym = _element_rows(n)
     rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
+    grids = [(v, rows_of(m.component(name), n)) for v, name in (("q", "q"), ("v", "qd"), ("a", "qdd"))]
+    keys = [(sym[f"{v}{tag}_{j}"], rows, off, j) for v, rows in grids for off, tag in ((0, "0"), (1, "m"), (2, "1"))
+            for j in J]
+
     def element_vars(p):  # p: the first node of the element
-        out = {ctx.duration_symbol: m.T}
-        for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
-            for off, tag in ((0, "0"), (1, "m"), (2, "1")):
-                for j in J:
-                    out[sym[f"{v}{tag}_{j}"]] = var[p + off, j]
+        out = {s: rows[p + off][j] for s, rows, off, j in keys}
+        out[ctx.duration_symbol] = m.T
         return out
 
     labels = [f"{e}_{j}" for x in ("q", "qd") for j in ctx.joint_names for e in (f"simpson_{x}", f"hermite_{x}")]
@@ -180,36 +181,43 @@ def _interpolated_values(m, ctx, frac, h, elem, bases, P, free):
     """Values at the interpolated points: linear Expressions along the interpolants (q with a free
     duration: a variable and a family), as Transcription.expressions and .between."""
     lag, integ, slope = bases
-    na, V, J = len(ctx.tau), len(elem), range(len(ctx.q))
-
-    def along(var, v, j, c):
-        p0 = 2 * int(elem[v])
-        return sum(float(c[i]) * var[p0 + i, j] for i in range(3) if c[i] != 0.0)
-
+    n, na, V = len(ctx.q), len(ctx.tau), len(elem)
+    first = 2 * np.asarray(elem, int)  # each interpolated point's element's first node
     expressions = {}
     if V:
-        m.qd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qd, v, j, lag[v]))
-        m.qdd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, lag[v]))
-        m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
+        q, qd, qdd, tau = (rows_of(m.component(name), k) for name, k in (("q", n), ("qd", n), ("qdd", n),
+                                                                          ("tau", na)))
+
+        def along(rows, c, cols):
+            """{(v, j): sum_i c[v, i] var[first node + i, j]} for every interpolated point v."""
+            return {(v, j): linear(c[v], [rows[first[v] + i][j] for i in range(3)]) for v in range(V) for j in cols}
+
+        J = range(n)
+        m.qd_i = pyo.Expression(range(V), J, initialize=along(qd, lag, J))
+        m.qdd_i = pyo.Expression(range(V), J, initialize=along(qdd, lag, J))
+        m.tau_i = pyo.Expression(range(V), range(na), initialize=along(tau, lag, range(na)))
         if free:
-            _free_interpolated_q(m, ctx, frac, elem, integ)
+            _free_interpolated_q(m, ctx, frac, elem, integ, q, qd)
         else:
-            m.q_i = pyo.Expression(range(V), J, rule=lambda _, v, j: m.q[2 * int(elem[v]), j] + along(
-                m.qd, v, j, integ[v] * h[elem[v]]))
-            m.qddd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, slope[v] / h[elem[v]]))
+            m.q_i = pyo.Expression(range(V), J, initialize={
+                (v, j): linear([*integ[v] * h[elem[v]], 1.0], [*(qd[first[v] + i][j] for i in range(3)), q[first[v]][j]])
+                for v in range(V) for j in J})
+            m.qddd_i = pyo.Expression(range(V), J, initialize=along(qdd, slope / h[elem][:, None], J))
         for v in range(V):
             expressions[P + v] = {
                 "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
                 "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
-    between = {P + v: (2 * int(elem[v]) + np.arange(3), lag[v]) for v in range(V)}
+    between = {P + v: (first[v] + np.arange(3), lag[v]) for v in range(V)}
     return expressions, between
 
 
-def _free_interpolated_q(m, ctx, frac, elem, integ):
-    """q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family."""
+def _free_interpolated_q(m, ctx, frac, elem, integ, q, qd):
+    """q = q_k + T f_k (integral of the quadratic q'): bilinear, so a variable and a family.
+    ``q``, ``qd``: the collocation points' VarData (rows_of)."""
     V, J = len(elem), range(len(ctx.q))
     m.q_i = pyo.Var(range(V), J, initialize=0.0)
+    qi = rows_of(m.q_i, len(J))
     qs = sp.symbols("qi q0 v0 vm v1")
     Tsym, fsym, c0, cm, c1 = ctx.duration_symbol, *sp.symbols("f_el c0 cm c1")
     row = qs[0] - qs[1] - Tsym * fsym * (c0 * qs[2] + cm * qs[3] + c1 * qs[4])
@@ -217,8 +225,8 @@ def _free_interpolated_q(m, ctx, frac, elem, integ):
     for j in J:
         def vars_at(v, j=j):
             p0 = 2 * int(elem[v])
-            return {qs[0]: m.q_i[v, j], qs[1]: m.q[p0, j], qs[2]: m.qd[p0, j], qs[3]: m.qd[p0 + 1, j],
-                    qs[4]: m.qd[p0 + 2, j], Tsym: m.T}
+            return {qs[0]: qi[v][j], qs[1]: q[p0][j], qs[2]: qd[p0][j], qs[3]: qd[p0 + 1][j],
+                    qs[4]: qd[p0 + 2][j], Tsym: m.T}
         add_constraint_family(m, f"interpolated_q_{j}", [row], list(qs) + [Tsym], vars_at,
                               (fsym, c0, cm, c1), np.column_stack([f_el, integ]), 0.0, 0.0,
                               np.arange(V), labels=[ctx.joint_names[j]])

@@ -4,8 +4,31 @@ point sets of the Transcription and the start values at the collocation points."
 from __future__ import annotations
 
 import numpy as np
+from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 
 from ocframe.plugin import guess_trajectory, interval_of
+
+
+def rows_of(var, n):
+    """A Var indexed (point, column), n columns, as nested lists of its VarData, [p][j]:
+    ``var[p, j]`` validates its index on every call, which was most of the cost of placing the
+    element families and the interpolants (docs/benchmarks.md)."""
+    data = list(var.values())  # in the order of its index set: point-major
+    return [data[i:i + n] for i in range(0, len(data), n)]
+
+
+def linear(coefs, variables):
+    """``sum(c * v)`` over the nonzero c: the expression Pyomo's operators build (a coefficient 1
+    keeps the bare variable, one term stays that term), built directly, without an operator
+    call and a copy of the sum per term."""
+    terms = []
+    for c, v in zip(coefs, variables):
+        if c != 0.0:
+            c = float(c)
+            terms.append(v if c == 1.0 else MonomialTermExpression((c, v)))
+    if not terms:
+        return 0
+    return terms[0] if len(terms) == 1 else LinearExpression(terms)
 
 
 def interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):

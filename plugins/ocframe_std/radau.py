@@ -23,7 +23,7 @@ import sympy as sp
 from numpy.polynomial import legendre as _leg
 
 from ocframe.plugin import Transcription, add_constraint_family, add_pointwise_variables, locate_in_elements
-from ocframe_std.elements import interpolated_points, point_sets, start_points
+from ocframe_std.elements import interpolated_points, linear, point_sets, rows_of, start_points
 
 
 def nodes(d):
@@ -163,12 +163,12 @@ def _free_collocation(m, ctx, frac, D, knots):
     rows, sym, Tsym, fsym = _element_rows(n, D)
     rows = [r.xreplace({Tsym: ctx.duration_symbol}) for r in rows]
 
+    grids = [(v, rows_of(m.component(name), n)) for v, name in (("q", "q"), ("v", "qd"), ("a", "qdd"))]
+    keys = [(sym[f"{v}{k}_{j}"], rows, k, j) for v, rows in grids for k in range(d + 1) for j in J]
+
     def element_vars(p):  # p: the element's first point
-        out = {ctx.duration_symbol: m.T}
-        for v, var in (("q", m.q), ("v", m.qd), ("a", m.qdd)):
-            for k in range(d + 1):
-                for j in J:
-                    out[sym[f"{v}{k}_{j}"]] = var[p + k, j]
+        out = {s: rows[p + k][j] for s, rows, k, j in keys}
+        out[ctx.duration_symbol] = m.T
         return out
 
     labels = [f"radau_{x}_{i}_{name}" for x in ("q", "qd") for i in range(1, d + 1) for name in ctx.joint_names]
@@ -204,28 +204,31 @@ def _fixed_collocation(m, h, D, n):
 def _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free):
     """Values at the interpolated points: linear Expressions along the interpolants, as
     Transcription.expressions and .between."""
-    na, V, J = len(ctx.tau), len(elem), range(len(ctx.q))
-
-    def along(var, v, j, coef):
-        p0 = d * int(elem[v])
-        return sum(float(coef[i]) * var[p0 + i, j] for i in range(d + 1) if coef[i] != 0.0)
-
+    n, na, V = len(ctx.q), len(ctx.tau), len(elem)
+    first = d * np.asarray(elem, int)  # each interpolated point's element's first point
     expressions = {}
     if V:
+        def along(name, c, k):
+            """{(v, j): sum_i c[v, i] var[first point + i, j]} for every interpolated point v."""
+            rows = rows_of(m.component(name), k)
+            return {(v, j): linear(c[v], [rows[first[v] + i][j] for i in range(d + 1)])
+                    for v in range(V) for j in range(k)}
+
+        J = range(n)
         # q too is the Lagrange polynomial of its values (linear in them even with a free
         # duration, unlike Hermite-Simpson's integral of q', which needs h).
-        m.q_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.q, v, j, lag[v]))
-        m.qd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qd, v, j, lag[v]))
-        m.qdd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, lag[v]))
-        m.tau_i = pyo.Expression(range(V), range(na), rule=lambda _, v, a: along(m.tau, v, a, lag[v]))
+        m.q_i = pyo.Expression(range(V), J, initialize=along("q", lag, n))
+        m.qd_i = pyo.Expression(range(V), J, initialize=along("qd", lag, n))
+        m.qdd_i = pyo.Expression(range(V), J, initialize=along("qdd", lag, n))
+        m.tau_i = pyo.Expression(range(V), range(na), initialize=along("tau", lag, na))
         if not free:
-            m.qddd_i = pyo.Expression(range(V), J, rule=lambda _, v, j: along(m.qdd, v, j, slope[v] / h[elem[v]]))
+            m.qddd_i = pyo.Expression(range(V), J, initialize=along("qdd", slope / h[elem][:, None], n))
         for v in range(V):
             expressions[P + v] = {
                 "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
                 "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
-    between = {P + v: (d * int(elem[v]) + np.arange(d + 1), lag[v]) for v in range(V)}
+    between = {P + v: (first[v] + np.arange(d + 1), lag[v]) for v in range(V)}
     return expressions, between
 
 

@@ -173,7 +173,7 @@ def test_tutorial_plugin_option_errors(minjerk_installed, tmp_path):
 # ---- (b) registry errors --------------------------------------------------------------------------
 def test_unknown_name_lists_the_available_ones():
     with pytest.raises(PluginError, match=r"no ocframe\.costs plugin named 'min-snap'; available: "
-                                          r"energetic, (min-jerk, )?minimum-time, mixed, sthenic"):
+                                          r"energetic, marker-tracking, (min-jerk, )?minimum-time, mixed, sthenic"):
         _registry.load("costs", "min-snap")
     with pytest.raises(PluginError, match=r"unknown plugin group 'cost'; the groups are costs, constraints"):
         _registry.available("cost")

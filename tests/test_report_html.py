@@ -150,8 +150,17 @@ def test_sweep_index_links_the_points_and_maps_the_optima(solved, tmp_path):
         assert f"href='{name}/report.html'" in page and (sweep / name / "report.html").is_file()
     assert "(1 start: 0)" in page and "(1 start: 1); 1 not converged" in page  # analysis.optima.describe's line
     assert "<td>Solve_Succeeded</td>" in page and "<th>status</th>" in page
-    assert page.count('"name":"optimum 1"') == 2 and page.count('"name":"optimum 2"') == 2
-    assert '"name":"not converged"' not in page  # a start with no J has no point
+    traces = _plotly_data(page, "ocf-optima")
+    J = [json.loads((sweep / n / "solution.json").read_text())["J"] for n in names]
+    assert [(tr["name"], tr["x"]) for tr in traces] == [("optimum 1", names), ("optimum 2", names)]
+    assert traces[0]["y"] == pytest.approx(J) and traces[1]["y"] == pytest.approx([j + 1.0 for j in J])
+    assert traces[1]["text"] == ["start 1", "start 1"]  # start 2 has no J: no mark
+
+
+def _plotly_data(page, div_id):
+    """The traces a page's Plotly.newPlot gives the div ``div_id``."""
+    at = re.search(r'Plotly\.newPlot\(\s*"' + re.escape(div_id) + r'",\s*', page).end()
+    return json.JSONDecoder().raw_decode(page, at)[0]
 
 
 def test_solution_shows_its_report_in_a_notebook(solved):

@@ -278,16 +278,13 @@ def _physics_tables(sol) -> str:
 
 
 def _violations_table(sol) -> str:
-    rows = []
-    # a multi-phase solution's own violations are its phases', named "phase.constraint"
-    for label, part in _parts(sol)[:1] if sol.violations else _parts(sol):
-        for name, v in (part.violations or {}).items():
-            rows.append((label, name, v.get("worst", ""), v.get("value"), v.get("bound"), v.get("unit", ""),
-                         v.get("t"), v.get("absolute"), v.get("relative"),
-                         "between points" if v.get("between_points") else ""))
+    # A multi-phase solution's own violations are its phases', named "phase.constraint".
+    rows = [(name, v.get("worst", ""), v.get("value"), v.get("bound"), v.get("unit", ""), v.get("t"),
+             v.get("absolute"), v.get("relative"), "between points" if v.get("between_points") else "")
+            for part in ([sol] if sol.violations else sol.phases or []) for name, v in (part.violations or {}).items()]
     if not rows:
         return "<p>No path constraints.</p>"
-    return _table(["part", "constraint", "worst", "value", "bound", "unit", "t (s)", "absolute", "relative", ""],
+    return _table(["constraint", "worst", "value", "bound", "unit", "t (s)", "absolute", "relative", ""],
                   rows, "violations")
 
 
@@ -469,22 +466,25 @@ def _sweep_points(sweep_dir: Path) -> list[tuple[Path, dict]]:
 def _optima_plot(points) -> go.Figure:
     """J of every start of every point, coloured by the local optimum it reached (optimum 1 the best
     of its point), crosses where a start did not converge: the sweep's map of local optima."""
-    fig = go.Figure()
-    seen = set()
+    marks = {}  # legend entry -> (x, y, hover): one trace each, optimum 1 first
     for p, d in points:
         info = d.get("sweep", {})
         group_of = {k: i for i, g in enumerate(info.get("optima") or []) for k in g["starts"]}
         for s in info.get("starts", []):
             J, i = s.get("J"), group_of.get(s.get("start"))
-            if not isinstance(J, (int, float)):
-                continue
-            name = f"optimum {i + 1}" if i is not None else "not converged"
-            fig.add_scatter(x=[p.name], y=[J], mode="markers", name=name, legendgroup=name,
-                            showlegend=name not in seen, text=[f"start {s.get('start')}"],
-                            marker=dict(size=10, symbol="circle" if i is not None else "x",
-                                        color=_color(i) if i is not None else "#555555"))
-            seen.add(name)
-    fig.update_layout(title=dict(text="Local optima: J of every start, by point", font=dict(size=14)),
+            if isinstance(J, (int, float)):
+                m = marks.setdefault(-1 if i is None else i, ([], [], []))
+                m[0].append(p.name)
+                m[1].append(J)
+                m[2].append(f"start {s.get('start')}" + (f" ({s['kind']})" if s.get("kind") else ""))
+    fig = go.Figure()
+    for i in sorted(marks, key=lambda i: (i < 0, i)):
+        x, y, text = marks[i]
+        fig.add_scatter(x=x, y=y, text=text, mode="markers", name=f"optimum {i + 1}" if i >= 0 else "not converged",
+                        marker=dict(size=11, symbol="circle" if i >= 0 else "x",
+                                    color=_color(i) if i >= 0 else "#555555"))
+    fig.update_layout(title=dict(text="Local optima: J of every start, by point (optimum 1 the best of its point)",
+                                 font=dict(size=14)),
                       xaxis=dict(title="point", type="category"), yaxis=dict(title="J"), height=420,
                       template="plotly_white", margin=dict(l=60, r=20, t=40, b=80))
     return fig
@@ -503,7 +503,8 @@ def write_index(sweep_dir, reports=True) -> Path:
     header, rows = (table[0], table[1:]) if table else ([], [])
     links = "".join(f"<li><a href='{html.escape(p.name)}/report.html'>{html.escape(p.name)}</a>: "
                     f"{'optimal' if d.get('success') else 'NOT AN OPTIMUM'}, J = {_cell(d.get('J'))}"
-                    + (f"; {html.escape(describe(d['sweep']['optima'], len(d['sweep'].get('starts', []))))}"
+                    + (f"; local optima of its starts: "
+                       f"{html.escape(describe(d['sweep']['optima'], len(d['sweep'].get('starts', []))))}"
                        if d.get("sweep", {}).get("optima") is not None else "") + "</li>"
                     for p, d in points)
     name = sweep_dir.name

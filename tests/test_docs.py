@@ -175,8 +175,18 @@ def test_files_named_in_shell_blocks_exist():
                 assert (ROOT / word).exists(), f"{page.name}: {word} does not exist"
 
 
+#: A page with this line is a notebook: its Python blocks are cells, one program run in order.
+NOTEBOOK = "<!-- notebook: the python blocks are the cells of one program -->"
+
+
 def _snippets():
-    return [(p, i, body) for p in PAGES for i, (lang, body) in enumerate(_blocks(p)) if lang == "python"]
+    out = []
+    for p in PAGES:
+        cells = [(i, body) for i, (lang, body) in enumerate(_blocks(p)) if lang == "python"]
+        if NOTEBOOK in p.read_text() and cells:  # a later cell uses the names an earlier one made
+            cells = [(0, "".join(body for _, body in cells))]
+        out += [(p, i, body) for i, body in cells]
+    return out
 
 
 class _Placeholders(dict):

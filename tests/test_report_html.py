@@ -153,8 +153,9 @@ def test_sweep_index_links_the_points_and_maps_the_optima(solved, tmp_path):
     traces = _plotly_data(page, "ocf-optima")
     J = [json.loads((sweep / n / "solution.json").read_text())["J"] for n in names]
     assert [(tr["name"], tr["x"]) for tr in traces] == [("optimum 1", names), ("optimum 2", names)]
-    assert traces[0]["y"] == pytest.approx(J) and traces[1]["y"] == pytest.approx([j + 1.0 for j in J])
-    assert traces[1]["text"] == ["start 1", "start 1"]  # start 2 has no J: no mark
+    # J relative to the point's best: 0 for optimum 1
+    assert traces[0]["y"] == [0, 0] and traces[1]["y"] == pytest.approx([1.0 / j for j in J])
+    assert traces[1]["text"] == [f"start 1: J = {j + 1.0:.6g}" for j in J]  # start 2 has no J: no mark
 
 
 def _plotly_data(page, div_id):

@@ -464,28 +464,32 @@ def _sweep_points(sweep_dir: Path) -> list[tuple[Path, dict]]:
 
 
 def _optima_plot(points) -> go.Figure:
-    """J of every start of every point, coloured by the local optimum it reached (optimum 1 the best
-    of its point), crosses where a start did not converge: the sweep's map of local optima."""
+    """Every start of every point, coloured by the local optimum it reached (optimum 1 the best of
+    its point), crosses where a start did not converge: the sweep's map of local optima. Its J is
+    drawn relative to its point's best, J / J_best - 1, so that the optima of one point stand apart
+    however far the points' J are (J itself on hover)."""
     marks = {}  # legend entry -> (x, y, hover): one trace each, optimum 1 first
     for p, d in points:
         info = d.get("sweep", {})
         group_of = {k: i for i, g in enumerate(info.get("optima") or []) for k in g["starts"]}
+        Js = [s["J"] for s in info.get("starts", []) if isinstance(s.get("J"), (int, float))]
+        best = (info.get("optima") or [{"J": min(Js, default=math.nan)}])[0]["J"]
         for s in info.get("starts", []):
             J, i = s.get("J"), group_of.get(s.get("start"))
             if isinstance(J, (int, float)):
                 m = marks.setdefault(-1 if i is None else i, ([], [], []))
                 m[0].append(p.name)
-                m[1].append(J)
-                m[2].append(f"start {s.get('start')}" + (f" ({s['kind']})" if s.get("kind") else ""))
+                m[1].append(J / best - 1.0 if best else J)
+                m[2].append(f"start {s.get('start')}" + (f" ({s['kind']})" if s.get("kind") else "") + f": J = {J:.6g}")
     fig = go.Figure()
     for i in sorted(marks, key=lambda i: (i < 0, i)):
         x, y, text = marks[i]
         fig.add_scatter(x=x, y=y, text=text, mode="markers", name=f"optimum {i + 1}" if i >= 0 else "not converged",
                         marker=dict(size=11, symbol="circle" if i >= 0 else "x",
                                     color=_color(i) if i >= 0 else "#555555"))
-    fig.update_layout(title=dict(text="Local optima: J of every start, by point (optimum 1 the best of its point)",
+    fig.update_layout(title=dict(text="Local optima: every start's J, relative to its point's best optimum (1)",
                                  font=dict(size=14)),
-                      xaxis=dict(title="point", type="category"), yaxis=dict(title="J"), height=420,
+                      xaxis=dict(title="point", type="category"), yaxis=dict(title="J / J_best - 1"), height=420,
                       template="plotly_white", margin=dict(l=60, r=20, t=40, b=80))
     return fig
 

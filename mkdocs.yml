@@ -54,6 +54,8 @@ nav:
   - Home: index.md
   - Using ocframe:
       - Command line: cli.md
+      - The HTML report: report.md
+      - ocframe in a notebook: notebook.md
       - Model files: models.md
       - Problem files: problems.md
       - Collocation schemes: collocation.md

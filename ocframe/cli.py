@@ -11,8 +11,11 @@ from ocframe.core.errors import OcframeError
 from ocframe.core.examples import examples_dir, list_examples, main_problem
 
 
-def _progress(stream=sys.stderr):
+def _progress(stream=None):
     """Ipopt's progress in one line, rewritten in place on a terminal."""
+    # sys.stderr when called, not when this module was imported: a caller (pytest's capsys) may have
+    # swapped it in between, and the stream bound then may since be closed.
+    stream = stream if stream is not None else sys.stderr
     tty = stream.isatty()
     start = time.perf_counter()
 

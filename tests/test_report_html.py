@@ -174,3 +174,29 @@ def test_solution_shows_its_report_in_a_notebook(solved):
     assert shown.startswith("<table>") and "<iframe srcdoc=" in shown
     srcdoc = html.unescape(re.search(r'srcdoc="([^"]*)"', shown).group(1))
     assert srcdoc.startswith("<!DOCTYPE html>") and 'id="ocf-slider"' in srcdoc
+
+
+def test_solve_with_report_writes_it_with_the_problem_file(tmp_path, capsys):
+    from ocframe.cli import main
+
+    problem = rod_problem(tmp_path)
+    assert main(["solve", str(problem), "--out", str(tmp_path / "out"), "--no-plots", "--report"]) == 0
+    assert f"report: {tmp_path / 'out' / 'report.html'}" in capsys.readouterr().err
+    page = (tmp_path / "out" / "report.html").read_text()
+    assert "<h2>Problem file</h2>" in page and str(problem) in page and 'id="ocf-stick"' in page
+
+
+def test_without_its_model_the_report_keeps_the_plots(solved, tmp_path):
+    """A model file moved since the solve costs the stick figure, never the plots and tables."""
+    from ocframe.reports.html import write_report
+
+    copy = tmp_path / "moved"
+    shutil.copytree(solved[0], copy)
+    d = json.loads((copy / "solution.json").read_text())
+    d["model_path"] = str(tmp_path / "gone.toml")
+    (copy / "solution.json").write_text(json.dumps(d))
+    page = write_report(copy).read_text()
+    assert 'id="ocf-stick"' not in page and "No stick figure" in page
+    assert _data(page)["x"] == [] and len(_data(page)["t"]) > 50  # the slider still moves the cursors
+    assert "Plotly.newPlot" in page and "<h2>Physics report</h2>" in page
+    assert "<h2>Problem file</h2>" not in page  # none given, none in the directory

@@ -98,7 +98,11 @@ def test_the_frames_follow_the_model(solved):
 
 def test_torque_bounds_and_power_are_plotted(solved):
     page = (solved[0] / "report.html").read_text()
-    assert '"name":"bend bound"' in page  # the dashed bound lines of the torque-bounds constraint
+    torques = _plotly_data(page, "ocf-torques")
+    bounds = [tr for tr in torques if tr["name"] == "bend bound"]  # torque-bounds' lower and upper
+    assert sorted(tr["y"][0] for tr in bounds) == [-40.0, 40.0]
+    assert {tr["line"]["color"] for tr in torques} == {torques[0]["line"]["color"]}  # the joint's colour
+    assert {tr["line"].get("dash") for tr in bounds} == {"dash"}
     assert '"text":"Joint power (q\'\\u00b7\\u03c4)"' in page
 
 

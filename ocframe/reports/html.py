@@ -125,8 +125,12 @@ def _time_layout(title, ytitle, t, phases):
                      margin=dict(l=60, r=20, t=40, b=45), legend=dict(font=dict(size=10)), template="plotly_white")
 
 
+#: One colour per joint, the PNG figures' first: a torque and its bound lines share theirs.
+PALETTE = COMPARE_COLORS + ["#17becf", "#bcbd22", "#e377c2", "#7f7f7f", "#8c564b", "#1b9e77"]
+
+
 def _color(j):
-    return COMPARE_COLORS[j % len(COMPARE_COLORS)] if j < len(COMPARE_COLORS) else None
+    return PALETTE[j % len(PALETTE)]
 
 
 def _time_plots(sol, traj, t, phases, model) -> list[tuple[str, go.Figure]]:
@@ -242,6 +246,8 @@ def _costs_table(sol) -> str:
         if part.extra.get("duration_bounds"):
             lo, hi = part.extra["duration_bounds"]
             rows.append((label, "duration (free)", f"{part.duration:.6g} s in [{lo:g}, {hi:g}]"))
+    if not sol.phases:  # one part: no column to tell the parts apart
+        return _table(["cost", "value"], [r[1:] for r in rows], "costs")
     return _table(["part", "cost", "value"], rows, "costs")
 
 

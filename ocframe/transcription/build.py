@@ -171,12 +171,27 @@ def _check_capabilities(problem, model, caps):
                            "duration as a number of seconds")
 
 
+_FORCE_MAPS: dict = {}  # (model, forces, unknowns) -> (Model, _force_map's function)
+
+
+def _force_map(ctx, forces, unknowns):
+    """q -> the Jacobian of the equations' right-hand side in the torques and contact forces (it
+    is linear in them), once per process for a model and its forces: every refinement round
+    starts its forces again, and the Jacobian and its lambdify were a tenth of a contact build."""
+    import sympy as sp
+
+    key = (id(ctx.model), tuple(tuple(f) for f in forces), tuple(unknowns))
+    hit = _FORCE_MAPS.get(key)
+    if hit is None or hit[0] is not ctx.model:
+        A = sp.Matrix(applied_forces(ctx, forces)).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
+        hit = _FORCE_MAPS[key] = (ctx.model, sp.lambdify(ctx.q, A, "numpy"))
+    return hit[1]
+
+
 def _start_forces(ctx, tr, contributions):
     """Start values of the torques and contact forces: at each point, the least-squares solution
     of S^T tau + sum J^T F = M q'' + C + G at the guessed motion (what the guess asks of the
     actuators and the environment together), instead of forces at zero."""
-    import sympy as sp
-
     model, m = ctx.model, tr.model
     unknowns, var_of, forces = list(ctx.tau), {}, []
     for name, (spec, contrib, fams) in contributions.items():
@@ -187,8 +202,7 @@ def _start_forces(ctx, tr, contributions):
         for aux in contrib.auxiliaries:
             unknowns += list(aux.symbols)
             var_of.update({s: (block.component(f"aux_{aux.name}"), k) for k, s in enumerate(aux.symbols)})
-    A = sp.Matrix(applied_forces(ctx, forces)).jacobian(sp.Matrix(unknowns))  # linear in the unknowns
-    fA = sp.lambdify(ctx.q, A, "numpy")
+    fA = _force_map(ctx, forces, unknowns)
     pts = np.asarray(tr.sets["dynamics"], int)
     q, qd, qdd = (np.array([[pyo.value(v[p, j]) for j in range(len(ctx.q))] for p in pts])
                   for v in (m.q, m.qd, m.qdd))

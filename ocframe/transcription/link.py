@@ -113,10 +113,7 @@ def _impact(pp, block, before, after, k):
         raise OcframeError(
             f"{pp.path.name}: phase {ph.name!r}: transition = \"impact\" needs a contact that starts with "
             "this phase (a contact plugin in its [[phases.constraints]]); add one, or use transition = \"continuous\"")
-    labels, force_rows, unilateral, lam = _impulse_symbols(ctx, points, k, n)
-    qd_after = tuple(sp.Symbol(f"qd_after_{j}") for j in range(n))
-    M = ctx.model.sym_mass_matrix()
-    rows = list(M * (sp.Matrix(qd_after) - sp.Matrix(ctx.qd)) - sp.Matrix(force_rows))
+    labels, unilateral, lam, qd_after, rows, impulse_map = _impact_rows(ctx, points, k, n)
     block.impulse = pyo.Var(range(len(lam)), initialize=0.0,
                             bounds=lambda _, i: (0.0, None) if i in unilateral else (None, None))
 
@@ -127,11 +124,33 @@ def _impact(pp, block, before, after, k):
         out.update({s: block.impulse[i] for i, s in enumerate(lam)})
         return out
 
-    _impulse_start(block, before, after, force_rows, lam, unilateral)
+    _impulse_start(block, before, after, impulse_map, unilateral)
     add_constraint_family(block, "momentum", rows, tuple(ctx.q) + tuple(ctx.qd) + qd_after + tuple(lam),
                           point_vars, (ctx.t,), [[0.0]], 0.0, 0.0, [0], labels=ctx.joint_names)
     _impulse_cone(block, after, labels)
     return {k: (labels, block.impulse)}
+
+
+_IMPACTS: dict = {}  # the key of an impact's contacts -> _impact_rows' answer, with its Model
+
+
+def _impact_rows(ctx, points, k, n):
+    """The SymPy of the impact into phase k, once per process for its model and contacts (every
+    refinement round builds the transition again; deriving M (q'+ - q'-) - J^T Lambda and its
+    impulse map took a second of each flyaway build): _impulse_symbols' labels, unilateral
+    components and symbols, the symbols of q'+, the momentum rows and q -> the Jacobian of J^T
+    Lambda in Lambda (a NumPy function)."""
+    key = (id(ctx.model), k, n, tuple((f["point"], tuple(c is not None for c in f["columns"]),
+                                       bool(f.get("cone", {}).get("unilateral"))) for f in points))
+    hit = _IMPACTS.get(key)
+    if hit is None or hit[0] is not ctx.model:  # a Model of another file that got the same id
+        labels, force_rows, unilateral, lam = _impulse_symbols(ctx, points, k, n)
+        qd_after = tuple(sp.Symbol(f"qd_after_{j}") for j in range(n))
+        M = ctx.model.sym_mass_matrix()
+        rows = list(M * (sp.Matrix(qd_after) - sp.Matrix(ctx.qd)) - sp.Matrix(force_rows))
+        impulse_map = sp.lambdify(ctx.q, sp.Matrix(force_rows).jacobian(sp.Matrix(lam)), "numpy")
+        hit = _IMPACTS[key] = (ctx.model, labels, unilateral, lam, qd_after, rows, impulse_map)
+    return hit[1:]
 
 
 def _impulse_symbols(ctx, points, k, n):
@@ -153,16 +172,17 @@ def _impulse_symbols(ctx, points, k, n):
     return labels, force_rows, unilateral, lam
 
 
-def _impulse_start(block, before, after, force_rows, lam, unilateral):
+def _impulse_start(block, before, after, impulse_map, unilateral):
     """Start value: the impulse that best explains the start values' jump of q' (zero would leave
-    the momentum rows far from held and send Ipopt away from a good guess)."""
+    the momentum rows far from held and send Ipopt away from a good guess); ``impulse_map(q)``:
+    the Jacobian of J^T Lambda in Lambda."""
     ctx = after.ctx
     n = len(before.ctx.q)
     mb, ma = before.transcription.model, after.transcription.model
     last, first = _ends(before)[1], _ends(after)[0]
     q0 = np.array([pyo.value(mb.q[last, j]) for j in range(n)])
     jump = np.array([pyo.value(ma.qd[first, j]) - pyo.value(mb.qd[last, j]) for j in range(n)])
-    A = np.asarray(sp.lambdify(ctx.q, sp.Matrix(force_rows).jacobian(sp.Matrix(lam)), "numpy")(*q0), float)
+    A = np.asarray(impulse_map(*q0), float)
     start = np.linalg.lstsq(A, ctx.model.mass_matrix(q0) @ jump, rcond=None)[0]
     for i, v in enumerate(start):
         block.impulse[i].set_value(max(float(v), 0.0) if i in unilateral else float(v))

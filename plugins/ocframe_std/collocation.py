@@ -47,7 +47,7 @@ from ocframe.plugin import (
     locate_in_elements,
 )
 from ocframe_std import radau
-from ocframe_std.elements import interpolated_points, linear, point_sets, rows_of, start_points
+from ocframe_std.elements import indexed_expression, interpolated_points, linear, point_sets, rows_of, start_points
 
 
 def _basis(s):
@@ -193,21 +193,21 @@ def _interpolated_values(m, ctx, frac, h, elem, bases, P, free):
             return {(v, j): linear(c[v], [rows[first[v] + i][j] for i in range(3)]) for v in range(V) for j in cols}
 
         J = range(n)
-        m.qd_i = pyo.Expression(range(V), J, initialize=along(qd, lag, J))
-        m.qdd_i = pyo.Expression(range(V), J, initialize=along(qdd, lag, J))
-        m.tau_i = pyo.Expression(range(V), range(na), initialize=along(tau, lag, range(na)))
+        m.qd_i = indexed_expression(along(qd, lag, J), range(V), J)
+        m.qdd_i = indexed_expression(along(qdd, lag, J), range(V), J)
+        m.tau_i = indexed_expression(along(tau, lag, range(na)), range(V), range(na))
         if free:
             _free_interpolated_q(m, ctx, frac, elem, integ, q, qd)
         else:
-            m.q_i = pyo.Expression(range(V), J, initialize={
+            m.q_i = indexed_expression({
                 (v, j): linear([*integ[v] * h[elem[v]], 1.0], [*(qd[first[v] + i][j] for i in range(3)), q[first[v]][j]])
-                for v in range(V) for j in J})
-            m.qddd_i = pyo.Expression(range(V), J, initialize=along(qdd, slope / h[elem][:, None], J))
+                for v in range(V) for j in J}, range(V), J)
+            m.qddd_i = indexed_expression(along(qdd, slope / h[elem][:, None], J), range(V), J)
+        at = {key: rows_of(m.component(name), na if key == "tau" else n)
+              for key, name in (("q", "q_i"), ("qd", "qd_i"), ("qdd", "qdd_i"), ("tau", "tau_i"), ("qddd", "qddd_i"))
+              if not (free and key == "qddd")}
         for v in range(V):
-            expressions[P + v] = {
-                "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
-                "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
-                **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
+            expressions[P + v] = {key: rows[v] for key, rows in at.items()}
     between = {P + v: (first[v] + np.arange(3), lag[v]) for v in range(V)}
     return expressions, between
 

@@ -4,6 +4,7 @@ point sets of the Transcription and the start values at the collocation points."
 from __future__ import annotations
 
 import numpy as np
+import pyomo.environ as pyo
 from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 
 from ocframe.plugin import guess_trajectory, interval_of
@@ -29,6 +30,13 @@ def linear(coefs, variables):
     if not terms:
         return 0
     return terms[0] if len(terms) == 1 else LinearExpression(terms)
+
+
+def indexed_expression(values, *index):
+    """An Expression over ``index`` of the expressions ``values`` ({key: expression}) made
+    beforehand: read by a rule, whose keys come from the index itself, where Pyomo validates
+    every key of an initialize dict again (twice the time: docs/benchmarks.md)."""
+    return pyo.Expression(*index, rule=lambda _, *key: values[key])
 
 
 def interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):

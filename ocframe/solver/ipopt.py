@@ -86,16 +86,13 @@ def _nlp_keys(built, nlp):
         for v in d.values():
             if getattr(v, "is_variable_type", lambda: False)():
                 at[id(v)] = (v.parent_component().name, frac[p], v.index()[-1])
-    pointwise = {"q", "qd", "qdd", "tau", "qddd"}
-    xk = []
-    for v in nlp.variables:
-        c = v.parent_component()
-        if id(v) in at:
-            xk.append(at[id(v)])
-        elif c.name in pointwise and c.parent_block() is tr.model:
-            xk.append((c.name, frac[v.index()[0]], v.index()[1]))
-        else:
-            xk.append(v.name)
+    for name in ("q", "qd", "qdd", "tau", "qddd"):  # the model's own pointwise variables
+        comp = tr.model.component(name)
+        for (p, j), v in (() if comp is None else comp.items()):
+            at.setdefault(id(v), (name, frac[p], j))
+    # One pass over each component rather than parent_component() and index() per variable: a
+    # tenth of a second of each round's start.
+    xk = [at[id(v)] if id(v) in at else v.name for v in nlp.variables]
     gk = [None] * len(nlp.constraint_datas)
     for fd, _, row0 in nlp.families:
         P, r = fd.lower.shape

@@ -500,6 +500,15 @@ class OcframeNLP(NLP):
         """(FamilyData, inputs, first row) of every family evaluated fast."""
         return self._families
 
+    def term_values(self):
+        """{id(FamilyData): value} of every cost term the objective sums (without its
+        coefficient), at the values the Pyomo model holds (after a solve, its solution), from the
+        compiled families: Pyomo's own value of a term walks an expression of every quadrature
+        point, half a second of reading each giant-circle round. {} when the objective is
+        evaluated generically."""
+        x = self.init_primals()
+        return {id(fd): float(fd.weights @ fd.family.value(inp.z(x), fd.params)[:, 0]) for _, fd, inp in self._obj_terms}
+
     def load_into_model(self, x):
         """Write a primal vector back into the Pyomo variables."""
         for v, val in zip(self._vars, x):

@@ -11,7 +11,7 @@ import pyomo.environ as pyo
 from ocframe.problem.phases import PhasedProblem
 from ocframe.results.solution import Solution
 from ocframe.solver.ipopt import run_ipopt
-from ocframe.solver.reading import read_solution
+from ocframe.solver.reading import read_solution, term_values
 from ocframe.solver.refine import Stage, count_earlier, refine_dense, refine_mesh, residual_tol
 from ocframe.transcription.link import BuiltPhases, build_phases, phase_guess
 
@@ -77,7 +77,8 @@ def combine(built: BuiltPhases, nlp, info, wall, history, hessian, interrupted):
         fams = {id(c._ocframe_family) for c in m.component_objects(pyo.Constraint, descend_into=True)
                 if getattr(c, "_ocframe_family", None) is not None}
         own = dict(info)
-        own["obj_val"] = float(sum(float(c) * pyo.value(comp) for c, comp in m.objective._ocframe_terms))
+        terms = m.objective._ocframe_terms
+        own["obj_val"] = float(sum(float(c) * v for (c, _), (_, v) in zip(terms, term_values(nlp, terms))))
         sol = read_solution(b, nlp, own, wall, history, hessian, interrupted, families=fams)
         sol.extra["phase"] = {"name": ph.name, "index": k, "start": start, "transition": ph.transition}
         if k in built.impulses:

@@ -56,7 +56,7 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     )
     sol.sampler = lambda t: _sample(built, t)
     sol.built = built
-    sol.costs = _costs(built, sol)
+    sol.costs = _costs(built, sol, nlp)
     traj = sol.trajectory(sol.grid())
     sol.initial_kinetic_energy = float(model.energy(traj["q"][0], traj["qd"][0])[0])
     _check(built, sol, traj)
@@ -84,15 +84,27 @@ def _multipliers(built, nlp, info, families):
     return out
 
 
-def _costs(built, sol):
-    """The cost terms as optimized (Pyomo's own value of each term's Expression) and J."""
+def _costs(built, sol, nlp):
+    """The cost terms as optimized (term_values: each term's value by its compiled family, as the
+    NLP evaluated J; Pyomo's value of its Expression for a term it does not hold) and J."""
     terms = built.transcription.model.objective._ocframe_terms
     costs = {"J": sol.objective}
-    for coef, comp in terms:
-        costs[comp.local_name] = float(pyo.value(comp))
+    for comp, value in term_values(nlp, terms):
+        costs[comp.local_name] = value
     if not sol.success:  # Ipopt may stop before evaluating (e.g. too few degrees of freedom): J of the point
         costs["J"] = sol.objective = float(sum(float(c) * costs[comp.local_name] for c, comp in terms))
     return costs
+
+
+def term_values(nlp, terms):
+    """(component, value) of each cost term in ``terms`` ((coefficient, Expression) pairs) at the
+    model's values: by the NLP's compiled families where it holds the term, else by Pyomo."""
+    values = nlp.term_values()
+    out = []
+    for _, comp in terms:
+        key = id(getattr(comp, "_ocframe_family", None))
+        out.append((comp, values[key] if key in values else float(pyo.value(comp))))
+    return out
 
 
 def _check(built, sol, traj):

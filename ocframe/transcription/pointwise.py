@@ -16,14 +16,18 @@ This module puts a family into a Pyomo model twice over:
 """
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
 
+from ocframe.codegen.cache import cache_dir, files_digest
 from ocframe.codegen.family import Family, compile_family
+from ocframe.codegen.files import write_atomic
 
 
 @dataclass
@@ -118,8 +122,9 @@ def _source(expr, names: dict, lines: list) -> str:
     return tmp
 
 
-def _converter(exprs, inputs, params):
-    """A Python function (inputs..., params...) -> the rows as Pyomo expressions."""
+def _converter_source(exprs, inputs, params):
+    """The source of a module defining ``_rows(inputs..., params...)``: the rows as Pyomo
+    expressions, their common subexpressions computed once."""
     reps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_pw"))
     args = [f"_a{i}" for i in range(len(inputs) + len(params))]
     names = dict(zip(tuple(inputs) + tuple(params), args))
@@ -127,12 +132,43 @@ def _converter(exprs, inputs, params):
     for sym, sub in reps:
         names[sym] = _source(sub, names, lines)
     out = [_source(r, names, lines) for r in reduced]
-    src = "def _rows({}):\n{}\n    return [{}]\n".format(", ".join(args), "\n".join(lines) or "    pass",
-                                                        ", ".join(out))
-    env = {f.__name__: pfn for f, pfn in _UNARY.items()}
-    env["sqrt"] = pyo.sqrt
-    exec(compile(src, "<ocframe pyomo rows>", "exec"), env)
-    return env["_rows"]
+    return "from pyomo.environ import {}\n\n\ndef _rows({}):\n{}\n    return [{}]\n".format(
+        ", ".join(sorted({f.__name__ for f in _UNARY} | {"sqrt"})), ", ".join(args), "\n".join(lines) or "    pass",
+        ", ".join(out))
+
+
+def _converter(exprs, inputs, params, key=None):
+    """A Python function (inputs..., params...) -> the rows as Pyomo expressions. With ``key`` (the
+    family's disk-cache key) its module is kept in the code cache beside the family, so that a
+    warm process skips the common-subexpression search (most of a first build of the main
+    problem's families: docs/benchmarks.md); the key names this module's text too, so an edit of
+    the converter makes new files."""
+    if key is None:
+        env = {}
+        exec(compile(_converter_source(exprs, inputs, params), "<ocframe pyomo rows>", "exec"), env)
+        return env["_rows"]
+    path = cache_dir() / f"{key}-rows-{files_digest(str(Path(__file__).parent), ('pointwise.py',))}.py"
+    mod = _load_rows(path)
+    if mod is None:
+        try:
+            write_atomic(path, _converter_source(exprs, inputs, params))
+        except OSError:  # an unwritable cache: from memory
+            return _converter(exprs, inputs, params)
+        mod = _load_rows(path)
+    return mod._rows if mod is not None else _converter(exprs, inputs, params)
+
+
+def _load_rows(path):
+    """The module of a cached converter (its bytecode cached by Python), None if missing or broken."""
+    if not path.is_file():
+        return None
+    try:
+        spec = importlib.util.spec_from_file_location(f"_ocframe_rows_{path.stem.replace('-', '_')}", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod if callable(getattr(mod, "_rows", None)) else None
+    except Exception:  # a corrupt cache file is written again, never fatal
+        return None
 
 
 _CONVERTERS: dict = {}
@@ -142,15 +178,15 @@ class _PyomoBuilder:
     """Converts one family's SymPy rows to Pyomo, point by point, sharing its common subexpressions.
 
     The rows become a Python function of a point's Pyomo objects once per process (cached by rows,
-    inputs and parameters: every refinement round rebuilds the same families), so a point costs
-    Pyomo's operator calls only, not a walk of the SymPy tree and SymPy's float conversions, which
-    halves a build."""
+    inputs and parameters: every refinement round rebuilds the same families; on disk by the
+    family's key), so a point costs Pyomo's operator calls only, not a walk of the SymPy tree and
+    SymPy's float conversions, which halves a build."""
 
-    def __init__(self, exprs, inputs, params):
-        key = (tuple(exprs), tuple(inputs), tuple(params))
-        if key not in _CONVERTERS:
-            _CONVERTERS[key] = _converter(exprs, inputs, params)
-        self._fn = _CONVERTERS[key]
+    def __init__(self, exprs, inputs, params, key=None):
+        memo = (tuple(exprs), tuple(inputs), tuple(params))
+        if memo not in _CONVERTERS:
+            _CONVERTERS[memo] = _converter(exprs, inputs, params, key)
+        self._fn = _CONVERTERS[memo]
 
     def rows(self, in_values, par_values):
         return self._fn(*in_values, *(float(v) for v in par_values))
@@ -194,7 +230,7 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
         if mask.all():
             mask = None
     vars_at = [[point_vars(p)[s] for s in inputs] for p in points]
-    builder = _PyomoBuilder(rows, inputs, params)
+    builder = _PyomoBuilder(rows, inputs, params, fam.key)
     bodies = {}
     for i, p in enumerate(points):
         for r, body in enumerate(builder.rows(vars_at[i], par[i])):
@@ -241,7 +277,7 @@ def add_integral_family(block, name, integrand, symbols, point_vars, params, par
     par = np.asarray(param_values, float).reshape(P, len(params))
     w = np.asarray(weights, float)
     total = 0.0
-    builder = _PyomoBuilder(rows, inputs, params)
+    builder = _PyomoBuilder(rows, inputs, params, fam.key)
     for i in range(P):
         total = total + float(w[i]) * builder.rows(vars_at[i], par[i])[0]
     expr = pyo.Expression(expr=total)

@@ -134,6 +134,9 @@ class Family:
 
 
 _MEMO: dict[str, Family] = {}
+#: (rows, inputs, params, hessian) -> the family's key: the structural digest of the rows and
+#: their checks cost about 10 ms a family, in every build of every round (docs/benchmarks.md).
+_KEYS: dict = {}
 
 
 def compile_family(name: str, exprs, inputs, params=(), *, hessian: bool = True) -> Family:
@@ -142,10 +145,20 @@ def compile_family(name: str, exprs, inputs, params=(), *, hessian: bool = True)
     The result is memoized in-process and cached on disk (see the :mod:`ocframe.codegen` docstring).
     """
 
+    try:  # the same rows again (every refinement round builds them): no digest of them again
+        memo = (tuple(exprs), tuple(inputs), tuple(params), bool(hessian))
+        fam = _MEMO.get(_KEYS.get(memo))
+    except TypeError:  # rows that do not hash: _normalize says what they are
+        memo, fam = None, None
+    if fam is not None:
+        return fam
     exprs, inputs, params = _normalize(name, exprs, inputs, params)
     key = family_key(exprs, inputs, params, hessian)
     path = cache_dir() / f"{key}.py"
-    return _load_or_build(key, path, lambda: generate_source(name, exprs, inputs, params, hessian, key))
+    fam = _load_or_build(key, path, lambda: generate_source(name, exprs, inputs, params, hessian, key))
+    if memo is not None:
+        _KEYS[memo] = key
+    return fam
 
 
 def cached_family(name: str, alias: str, build: Callable[[], tuple]) -> Family:

@@ -32,6 +32,8 @@ from typing import Callable
 import numpy as np
 import pyomo.environ as pyo
 import sympy as sp
+from pyomo.common.numeric_types import native_numeric_types
+from pyomo.core.expr.numeric_expr import LinearExpression, MonomialTermExpression
 from pyomo.core.expr.visitor import identify_variables
 
 from ocframe.core.errors import OcframeError
@@ -223,9 +225,31 @@ def _initialize(var, aux, pts, symbols, ctx, tr):
     f = sp.lambdify(used, rows, "numpy")
     for i, p in enumerate(pts):
         pv = tr.point_vars(ctx, int(p))
-        vals = f(*[pyo.value(pv[s]) if s in pv else 0.0 for s in used])
+        vals = f(*[value_of(pv[s]) if s in pv else 0.0 for s in used])
         for k in range(len(aux.symbols)):
             var[i, k].set_value(float(vals[k]))
+
+
+def value_of(obj):
+    """pyo.value of a point's variable or expression, a sum of variables with constant
+    coefficients (the spline's q(t_p), collocation's interpolants) read off its terms: the same
+    sum in Pyomo's order, without its expression walker (0.4 s of starting the auxiliaries of each
+    build of the main problem, docs/benchmarks.md)."""
+    expr = obj if isinstance(obj, LinearExpression) else getattr(obj, "expr", None)
+    if isinstance(expr, LinearExpression):
+        total = 0
+        for term in expr.args:
+            if isinstance(term, MonomialTermExpression):
+                c, v = term.args
+                if c.__class__ not in native_numeric_types or v.value is None:
+                    return pyo.value(obj)
+                total += c * v.value
+            elif getattr(term, "is_variable_type", lambda: False)() and term.value is not None:
+                total += term.value
+            else:
+                return pyo.value(obj)
+        return total
+    return pyo.value(obj)
 
 
 def _all_symbols(ctx, tr):
@@ -462,7 +486,7 @@ def restore_unread_torques(ctx: Context, tr: Transcription):
     if not len(tr.unread_tau):
         return
     pv = [tr.point_vars(ctx, int(p)) for p in tr.unread_tau]
-    q, qd, qdd = (np.array([[pyo.value(v[s]) for s in syms] for v in pv]) for syms in (ctx.q, ctx.qd, ctx.qdd))
+    q, qd, qdd = (np.array([[value_of(v[s]) for s in syms] for v in pv]) for syms in (ctx.q, ctx.qd, ctx.qdd))
     tau = ctx.model.inverse_dynamics(q, qd, qdd)
     for i, v in enumerate(pv):
         for a, s in enumerate(ctx.tau):

@@ -20,11 +20,28 @@ Two evaluation paths:
 """
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
+import pyomo.common.dependencies as _pyomo_deps
 import pyomo.environ as pyo
-import scipy.sparse as sps
+
+
+def _skip_pyomo_scipy_imports():
+    """Pyomo imports scipy.stats, .integrate and .spatial the first time anything imports scipy
+    ("key subpackages that we will want to assume are present"); ocframe needs scipy.sparse here,
+    and those took 1.2-2 s of every process's start, a tenth of a short solve (docs/benchmarks.md).
+    Pyomo's deferred ``scipy.stats`` still imports it for whoever asks. Without the attribute (a
+    Pyomo that does this otherwise) nothing changes."""
+    indicator = getattr(_pyomo_deps, "scipy_available", None)
+    if "scipy" not in sys.modules and hasattr(indicator, "_callback"):
+        indicator._callback = None
+
+
+_skip_pyomo_scipy_imports()
+
+import scipy.sparse as sps  # noqa: E402 - after the line above
 from pyomo.common.numeric_types import native_numeric_types
 from pyomo.contrib.pynumero.interfaces.nlp import NLP
 from pyomo.core.expr.calculus.derivatives import Modes, differentiate

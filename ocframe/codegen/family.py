@@ -61,6 +61,8 @@ class Family:
                 raise OcframeError(
                     f"family '{self.name}': lam must have last dimension n_out={self.n_out}, given shape {lam.shape}")
             shapes.append(lam.shape[:-1])
+        if all(s == shapes[0] for s in shapes):  # the NLP's calls: no broadcasting to work out
+            return z, p, lam, shapes[0]
         try:
             shape = np.broadcast_shapes(*shapes)
         except ValueError:
@@ -98,7 +100,9 @@ class Family:
         def rows(a):
             if a.ndim == 1:
                 return np.ascontiguousarray(a), 0
-            a = np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:]))
+            if a.shape[:-1] != shape:  # broadcast_to's own cost was a fifth of an evaluation's
+                a = np.broadcast_to(a, shape + a.shape[-1:])
+            a = np.ascontiguousarray(a)
             return a, a.shape[-1]
 
         out = np.empty(shape + (n,))

@@ -88,6 +88,7 @@ class OcframeNLP(NLP):
         self._build_objective()
         self._build_hessian()
 
+        self._zs = {}  # id(Inputs) -> (the primals, the family's inputs there): _z
         self._x = self.init_primals()
         self._y = np.zeros(self._m)
         self._obj_factor = 1.0
@@ -410,6 +411,15 @@ class OcframeNLP(NLP):
         pass
 
     # ---- evaluation ----------------------------------------------------------------------------
+    def _z(self, inp):
+        """A family's inputs at the current primals, computed once per primal vector: Ipopt asks
+        for the constraints, their Jacobian and the Hessian at the same point. The vector is
+        replaced, never changed in place (set_primals copies), so its identity says it is the same."""
+        hit = self._zs.get(id(inp))
+        if hit is None or hit[0] is not self._x:
+            hit = self._zs[id(inp)] = (self._x, inp.z(self._x))
+        return hit[1]
+
     def _set_pyomo(self):
         for v, val in zip(self._vars, self._x):
             v.set_value(float(val), skip_validation=True)
@@ -421,7 +431,7 @@ class OcframeNLP(NLP):
             return self._sense * float(pyo.value(self._obj_generic[0]))
         total = 0.0
         for coef, fd, inp in self._obj_terms:
-            total += coef * float(fd.weights @ fd.family.value(inp.z(self._x), fd.params)[:, 0])
+            total += coef * float(fd.weights @ fd.family.value(self._z(inp), fd.params)[:, 0])
         return self._sense * total
 
     @_timed
@@ -434,7 +444,7 @@ class OcframeNLP(NLP):
             np.add.at(g, cols, vals)
         else:
             for coef, fd, inp in self._obj_terms:
-                jv = fd.family.jacobian(inp.z(self._x), fd.params)
+                jv = fd.family.jacobian(self._z(inp), fd.params)
                 g += inp.gradient(jv, coef * fd.weights, self._n)
         g *= self._sense
         if out is not None:
@@ -446,7 +456,7 @@ class OcframeNLP(NLP):
     def evaluate_constraints(self, out=None):
         c = self._lin @ self._x + self._lin_const
         for fd, inp, row0 in self._families:
-            vals = fd.family.value(inp.z(self._x), fd.params).ravel()
+            vals = fd.family.value(self._z(inp), fd.params).ravel()
             if inp.held is not None:
                 vals = vals[inp.held]
             c[row0:row0 + vals.size] = vals
@@ -463,7 +473,7 @@ class OcframeNLP(NLP):
     def evaluate_jacobian(self, out=None):
         parts = [self._jac_lin_data]
         for fd, inp, _ in self._families:
-            vals = inp.jac_values(fd.family.jacobian(inp.z(self._x), fd.params))
+            vals = inp.jac_values(fd.family.jacobian(self._z(inp), fd.params))
             parts.append(vals if inp.jac_keep is None else vals[inp.jac_keep])
         if self._generic:
             self._set_pyomo()
@@ -484,11 +494,11 @@ class OcframeNLP(NLP):
         for fd, inp, row0 in self._families:
             f = fd.family
             lam = fd.spread(y, row0, inp.held).reshape(inp.P, f.n_out)  # absent rows: no multiplier
-            parts.append(inp.hess_values(f.hessian(inp.z(self._x), lam, fd.params)))
+            parts.append(inp.hess_values(f.hessian(self._z(inp), lam, fd.params)))
         sigma = self._obj_factor * self._sense
         for coef, fd, inp in self._obj_terms:
             lam = (sigma * coef * fd.weights)[:, None]
-            parts.append(inp.hess_values(fd.family.hessian(inp.z(self._x), lam, fd.params)))
+            parts.append(inp.hess_values(fd.family.hessian(self._z(inp), lam, fd.params)))
         if self._gen_hess:
             self._set_pyomo()
             for r, ga, vb in self._gen_hess:

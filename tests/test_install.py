@@ -54,8 +54,11 @@ def test_wheel_holds_the_package_the_plugins_and_the_examples(wheel):
                 "reports", "sweep"):
         assert f"ocframe/{sub}/__init__.py" in names, sub
     assert "ocframe/plugin.py" in names and "ocframe_std/sthenic.py" in names
-    shipped = {p.relative_to(ROOT / "examples").as_posix() for p in (ROOT / "examples").glob("*/*")
-               if p.suffix in (".toml", ".csv", ".py", ".md")}
+    # Every file the repository keeps in an example's folder (data files such as a C3D trial too).
+    tracked = subprocess.run(["git", "-C", str(ROOT), "ls-files", "examples"], capture_output=True, text=True)
+    shipped = ({p.removeprefix("examples/") for p in tracked.stdout.split()} if tracked.returncode == 0 else
+               {p.relative_to(ROOT / "examples").as_posix() for p in (ROOT / "examples").glob("*/*")
+                if p.is_file() and p.suffix != ".pyc"})
     assert shipped and {f"ocframe/examples/{s}" for s in shipped} <= names
     entry_points = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry_points).decode()

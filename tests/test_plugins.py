@@ -13,9 +13,11 @@ import importlib
 import importlib.metadata as md
 import importlib.util
 import math
+import re
 import subprocess
 import sys
 import textwrap
+import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -404,3 +406,24 @@ def test_mixed_composes_the_installed_sthenic_and_energetic():
     assert set(mixed.options) == {"alpha", "E_ref"} | set(sthenic.options) | set(energetic.options)
     for name, opt in {**sthenic.options, **energetic.options}.items():
         assert mixed.options[name] is opt
+
+
+def test_every_standard_plugin_has_a_row_in_the_docs():
+    """docs/plugins.md's table of the standard plugins names every entry point of ocframe's own
+    pyproject.toml, in its group and with its module (a plugin added without a row would be found
+    by ``ocframe plugins`` but described nowhere)."""
+    groups = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]
+    page = (ROOT / "docs" / "plugins.md").read_text()
+    rows = {}
+    for line in page.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 3 and cells[0] in ("costs", "constraints", "parameterizations", "checkers"):
+            modules = re.findall(r"`([\w.]+)`", cells[2])
+            # "`ocframe_std.spline_c3`, `.collocation`": a leading dot continues the first module's package.
+            modules = [m if not m.startswith(".") else modules[0].rsplit(".", 1)[0] + m for m in modules]
+            for name in re.findall(r"`([\w-]+)`", cells[1]):
+                rows[(cells[0], name)] = modules
+    missing = [f"{group} {name} ({target})" for group, eps in groups.items() if group.startswith("ocframe.")
+               for name, target in eps.items()
+               if target.split(":")[0] not in rows.get((group.removeprefix("ocframe."), name), ())]
+    assert not missing, f"docs/plugins.md has no row for: {', '.join(missing)}"

@@ -134,3 +134,23 @@ def test_unexpected_failure_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("OCFRAME_DEBUG", "1")
     with pytest.raises(IndexError):
         main(["solve", str(corpus.CORPUS / "double-integrator.toml"), "--no-plots", "--out", str(tmp_path)])
+
+
+# ---- a model with no actuated coordinate --------------------------------------------------------------------
+def test_model_with_nothing_actuated_solves_saves_and_loads(tmp_path, capsys):
+    """A model whose coordinates are all passive (a floating rod) has tau with no column: collocation
+    places no torque, the CSV has no tau_ column, the loaded solution reads tau as (points, 0), the
+    figures skip the torque plot and the report has none. Its fall takes sqrt(2 h / g)."""
+    from ocframe import Solution
+
+    rc, out = _solve_cli(corpus.CORPUS / "one-link.toml", tmp_path, capsys)
+    assert rc == 0 and "Traceback" not in out.err
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert "q_root_y" in header and not any(h.startswith("tau_") for h in header)
+    sol = Solution.load(tmp_path)
+    assert sol.success and sol.actuated_names == []
+    assert sol.objective == pytest.approx((2 * 1.0 / 9.81) ** 0.5, rel=1e-5)
+    traj = sol.trajectory()
+    assert traj["tau"].shape == (len(traj["t"]), 0)
+    assert main(["plot", str(tmp_path), "--no-gif"]) == 0
+    assert not (tmp_path / "torques.png").exists() and (tmp_path / "stick.png").exists()

@@ -182,7 +182,7 @@ def plot_solution(directory, gif=True, *, model=None, torque_limits=None, figure
         out.append(plot_optima(directory))
     if "stick" in figures and L.model is not None:
         out.append(plot_stick(L, directory / "stick.png"))
-    if "torques" in figures:
+    if "torques" in figures and L.sol.actuated_names:  # no torque plot where nothing is actuated
         out.append(plot_torques(L, directory / "torques.png"))
     if "contact" in figures and has_contact(L.traj):
         out.append(plot_contact(L, directory / "contact.png"))

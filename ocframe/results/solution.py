@@ -48,7 +48,7 @@ class Solution:
     duration: float
     knots: list
     multipliers: dict = field(default_factory=dict)
-    actuated_names: list = field(default_factory=list)  # the columns of tau (all of q if empty)
+    actuated_names: list = None  # the columns of tau (all of q if not given; [] when none is actuated)
     history: list = field(default_factory=list)
     cpu_time_s: float = 0.0  # the process's CPU time in Ipopt (wall_time_s also counts other processes')
     costs: dict = field(default_factory=dict)
@@ -92,7 +92,7 @@ class Solution:
         return f"<table>{body}</table>{frame}"
 
     def __post_init__(self):
-        if not self.actuated_names:
+        if self.actuated_names is None:
             self.actuated_names = list(self.joint_names)
 
     def violating_times(self, tol):
@@ -159,7 +159,8 @@ class Solution:
             if arr.ndim == 1:
                 out[key] = np.interp(t, saved["t"], arr)
             else:
-                out[key] = np.stack([np.interp(t, saved["t"], arr[:, j]) for j in range(arr.shape[1])], -1)
+                out[key] = (np.stack([np.interp(t, saved["t"], arr[:, j]) for j in range(arr.shape[1])], -1)
+                            if arr.shape[1] else np.zeros((len(t), 0)))  # tau with nothing actuated
         return out
 
     # ---- files --------------------------------------------------------------------------------
@@ -256,7 +257,7 @@ class Solution:
                   wall_time_s=d["wall_time_s"], cpu_time_s=d.get("cpu_time_s", 0.0), eval_time_s=d["eval_time_s"],
                   build_time_s=d["build_time_s"], objective=d["objective"], parameters=d["parameters"],
                   parameterization=d["parameterization"], hessian=d["hessian"],
-                  joint_names=d["joint_names"], actuated_names=d.get("actuated_names", []),
+                  joint_names=d["joint_names"], actuated_names=d.get("actuated_names"),
                   duration=d["duration"], knots=d["knots"],
                   multipliers=d["multipliers"], history=d["history"],
                   violations=d.get("violations", {}),

@@ -14,6 +14,8 @@ def rows_of(var, n):
     """A Var indexed (point, column), n columns, as nested lists of its VarData, [p][j]:
     ``var[p, j]`` validates its index on every call, which was most of the cost of placing the
     element families and the interpolants (docs/benchmarks.md)."""
+    if n == 0:  # no column (tau of a model with no actuated coordinate): an empty row per point
+        return [[] for _ in next(iter(var.index_set().subsets()))]
     data = list(var.values())  # in the order of its index set: point-major
     return [data[i:i + n] for i in range(0, len(data), n)]
 

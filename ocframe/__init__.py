@@ -14,7 +14,7 @@ from ocframe.core.registry import load as load_plugin
 from ocframe.model.model import Model, load_model
 from ocframe.problem.files import load_problem
 from ocframe.problem.problem import Problem
-from ocframe.results.solution import Solution
+from ocframe.results.solution import Solution, register_report_view
 from ocframe.solver.driver import solve
 from ocframe.solver.nlp import OcframeNLP
 from ocframe.transcription.build import build
@@ -28,3 +28,16 @@ __all__ = [
     "Plugin", "Option", "Context", "Contribution", "Integral", "PointwiseConstraint", "Auxiliary",
 ]
 __version__ = "0.1.0"
+
+
+def _report_view(sol):
+    """A Solution's interactive report, for ``Solution._repr_html_`` in a notebook: ocframe.reports.html
+    (and Plotly) imported on the first call, not by ``import ocframe``; that import registers its own
+    view in this one's place. The results layer cannot import the reports layer above it; this
+    package, above every layer, can."""
+    from ocframe.reports.html import report_page
+
+    return report_page(sol)
+
+
+register_report_view(_report_view)

@@ -4,6 +4,9 @@ torque bounds added). What a browser does with the page is tests/test_report_bro
 import json
 import re
 import shutil
+import subprocess
+import sys
+import textwrap
 
 import pytest
 from conftest import ROOT
@@ -178,6 +181,28 @@ def test_solution_shows_its_report_in_a_notebook(solved):
     assert shown.startswith("<table>") and "<iframe srcdoc=" in shown
     srcdoc = html.unescape(re.search(r'srcdoc="([^"]*)"', shown).group(1))
     assert srcdoc.startswith("<!DOCTYPE html>") and 'id="ocf-slider"' in srcdoc
+
+
+def test_a_plain_import_ocframe_shows_the_report_in_a_notebook(solved, tmp_path):
+    """After ``import ocframe`` alone, in a fresh process, a Solution's repr holds the report drawn
+    from it (not a saved report.html: the copy has none); ocframe.reports.html and Plotly are
+    imported by that first repr, not by ``import ocframe``."""
+    copy = tmp_path / "no-report"
+    shutil.copytree(solved[0], copy, ignore=shutil.ignore_patterns("report.html"))
+    script = textwrap.dedent(f"""
+        import html, re, sys
+        import ocframe
+        loaded = sorted(m for m in sys.modules if m == "plotly" or m.startswith("ocframe.reports"))
+        assert not loaded, loaded
+        shown = ocframe.Solution.load({str(copy)!r})._repr_html_()
+        assert shown.startswith("<table>") and "<iframe srcdoc=" in shown, shown[:2000]
+        page = html.unescape(re.search(r'srcdoc="([^"]*)"', shown).group(1))
+        assert page.startswith("<!DOCTYPE html>") and 'id="ocf-slider"' in page and 'id="ocf-stick"' in page
+        assert "ocframe.reports.html" in sys.modules
+        print("shown", len(shown))
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0 and "shown" in run.stdout, run.stderr[-3000:]
 
 
 def test_solve_with_report_writes_it_with_the_problem_file(tmp_path, capsys):

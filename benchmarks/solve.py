@@ -23,9 +23,17 @@ start, with the last round's constraint points and held subintervals, no refinem
 choice of points could do with one solve ("x knots" for that solve after its start). ``--main`` times the README's main command end to end, ``ocframe solve`` as a user runs it (import,
 builds, Ipopt, figures), alternately with and without ``--no-plots``, ``--repeat`` times each: the
 end-to-end wall time beside Ipopt's (read back from solution.json); compare runs made back to
-back, a virtual machine's speed moves.
+back, a virtual machine's speed moves. ``--examples`` times every shipped example end to end as a
+user runs it (``ocframe solve FILE --no-plots``; the main problem is the README's ``ocframe solve``),
+``--repeat`` times each, with ``--baseline TREE`` alternately against the code of another checkout
+(``git worktree add /tmp/base c974614``) on the same files (``--problems DIR``: a copy of the
+examples, so that edits to them do not move the comparison): end-to-end seconds of both, their ratio
+(median of the pairs), Ipopt's seconds and iterations (read back from solution.json), the share of
+the time outside Ipopt's iterations (imports, builds, NLP set-ups, reading, saving; no figures) and
+the optima.
 
     python benchmarks/solve.py [--N 20] [--mode dense [--timing] [--oracle]] [--skills] [--phases] [--main [--repeat 2]]
+    python benchmarks/solve.py --examples [--baseline /tmp/base] [--problems DIR] [--repeat 2] [--only NAME ...]
 """
 from __future__ import annotations
 
@@ -209,6 +217,79 @@ def main_command(repeat):
                   f"{wall:>13.2f} {wall - d['wall_time_s']:>16.2f} {d['J']:>9.6g}", flush=True)
 
 
+#: The shipped examples --examples times: the README's main command first (its default problem).
+EXAMPLES = [("main", "handstand/constrained.toml"), ("somersault", "somersault/somersault.toml"),
+            ("giant circle", "giant-circle/giant.toml"), ("floating", "handstand/floating.toml"),
+            ("back tuck", "back-tuck/back-tuck.toml"), ("flyaway", "flyaway/flyaway.toml")]
+
+
+def end_to_end(tree, problem):
+    """``ocframe solve PROBLEM --no-plots`` with the code of checkout ``tree``, in a fresh process
+    started in an empty directory (so that nothing but PYTHONPATH picks the code): (wall seconds,
+    solution.json, exit code)."""
+    import tempfile
+    import time
+
+    cli = "ocframe.cli" if (tree / "ocframe" / "cli.py").exists() else "ocframe._cli"  # c974614: _cli
+    env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{tree / 'plugins'}"}
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", f"import sys; from {cli} import main; sys.exit(main())",
+                               "solve", str(problem), "--out", out, "--no-plots"],
+                              capture_output=True, text=True, env=env, cwd=out)
+        wall = time.perf_counter() - t0
+        path = Path(out) / "solution.json"
+        return wall, (json.loads(path.read_text()) if path.exists() else {}), done.returncode
+
+
+def examples(baseline, problems, repeat, only, tree=ROOT):
+    """The --examples table (see the module's docstring); each example solved once per tree first
+    (the code cache filled), then ``repeat`` pairs, the baseline first in each."""
+    import statistics
+
+    trees = ([("base", Path(baseline).resolve())] if baseline else []) + [("now", Path(tree).resolve())]
+    for tree in trees:
+        print(f"{tree[0]}: {tree[1]} ({git_commit(tree[1])})")
+    rows = [(name, Path(problems) / rel) for name, rel in EXAMPLES if not only or name in only]
+    head = (f"{'problem':>12} " + (f"{'base s':>8} " if baseline else "") + f"{'now s':>8} "
+            + (f"{'ratio':>6} {'base Ipopt s, it':>17} " if baseline else "")
+            + f"{'now Ipopt s, it':>17} {'outside':>7} " + (f"{'J base':>11} " if baseline else "")
+            + f"{'J now':>11}" + (f" {'rel. dJ':>8}" if baseline else ""))
+    print(head, flush=True)
+    for name, problem in rows:
+        for _, tree in trees:  # the code cache, and a first look at what each tree finds
+            end_to_end(tree, problem)
+        runs = {label: [] for label, _ in trees}
+        for _ in range(repeat):
+            for label, tree in trees:
+                runs[label].append(end_to_end(tree, problem))
+        med = {label: statistics.median(w for w, _, _ in r) for label, r in runs.items()}
+        last = {label: r[-1][1] for label, r in runs.items()}
+
+        def ipopt(label):
+            d = last[label]
+            return f"{d.get('wall_time_s', float('nan')):.1f}, {d.get('iterations', '-')}"
+
+        now = last["now"]
+        share = statistics.median((w - d.get("wall_time_s", float("nan"))) / w for w, d, _ in runs["now"])
+        line = f"{name:>12} " + (f"{med['base']:>8.1f} " if baseline else "") + f"{med['now']:>8.1f} "
+        if baseline:
+            ratio = statistics.median(a[0] / b[0] for a, b in zip(runs["now"], runs["base"]))
+            line += f"{ratio:>6.2f} {ipopt('base'):>17} "
+        line += f"{ipopt('now'):>17} {share:>7.0%} "
+        if baseline:
+            jb, jn = last["base"].get("J", float("nan")), now.get("J", float("nan"))
+            line += f"{jb:>11.7g} {jn:>11.7g} {abs(jn - jb) / abs(jb):>8.1e}"
+        else:
+            line += f"{now.get('J', float('nan')):>11.7g}"
+        print(line, flush=True)
+
+
+def git_commit(tree):
+    out = subprocess.run(["git", "-C", str(tree), "log", "-1", "--format=%h"], capture_output=True, text=True)
+    return out.stdout.strip() or "?"
+
+
 def machine_line():
     """The CPU, its vector extensions (OpenBLAS picks its kernels by them, and the optima reached
     can depend on them: docs/benchmarks.md), the cores and Python."""
@@ -234,13 +315,21 @@ def main():
     ap.add_argument("--skills", action="store_true", help="time the giant circle, somersault, floating handstand")
     ap.add_argument("--phases", action="store_true", help="time the multi-phase skills: back tuck, flyaway")
     ap.add_argument("--main", action="store_true", help="time the README's main command end to end")
-    ap.add_argument("--repeat", type=int, default=2, help="with --main: runs of each variant")
+    ap.add_argument("--repeat", type=int, default=2, help="with --main or --examples: runs of each variant")
     ap.add_argument("--timing", action="store_true",
                     help="with --mode dense: Ipopt's own timing statistics of the knots-mode start and the rounds")
     ap.add_argument("--oracle", action="store_true",
                     help="with --mode dense: also one dense solve that knows the last round's points from the start")
+    ap.add_argument("--examples", action="store_true", help="time every shipped example end to end")
+    ap.add_argument("--baseline", help="with --examples: another checkout's tree to time alternately")
+    ap.add_argument("--problems", default=str(ROOT / "examples"), help="with --examples: the examples' directory")
+    ap.add_argument("--only", nargs="*", help="with --examples: these examples only (main, somersault, ...)")
+    ap.add_argument("--tree", default=str(ROOT), help="with --examples: the checkout timed as 'now' (default: this one)")
     args = ap.parse_args()
     print(machine_line())
+    if args.examples:
+        examples(args.baseline, args.problems, args.repeat, args.only, args.tree)
+        return
     if args.main:
         main_command(args.repeat)
         return

@@ -81,12 +81,16 @@ def _print_solution(sol, out):
     mesh = sol.extra.get("mesh_refinement")
     if mesh:
         target = sol.extra.get("mesh_target", {})
-        verdict = ("" if not target else f" (target {target['residual_tol']:.3g}: "
+        ring_tol = target.get("ringing_tol")
+        verdict = ("" if not target else f" (target {target['residual_tol']:.3g}"
+                   + (f", ringing {ring_tol:.3g} N" if ring_tol and mesh[0].get("max_ringing") else "") + ": "
                    + ("reached" if target["reached"] else f"NOT reached in {target['rounds']} rounds; raise "
                       "[solver] mesh_rounds or N") + ")")
+        ring = (f", ringing {mesh[0]['max_ringing']:.3g} -> {mesh[-1]['max_ringing']:.3g} N"
+                if mesh[0].get("max_ringing") else "")
         print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
               f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}"
-              + verdict)
+              f"{ring}" + verdict)
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
     print(f"written to {out}/")

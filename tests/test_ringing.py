@@ -38,3 +38,42 @@ def test_smooth_motion_rings_at_the_third_order_of_the_spacing():
         devs.append(ringing(t, np.sin(3 * t)).max())
     rates = np.log2(np.array(devs[:-1]) / np.array(devs[1:]))
     assert np.all(rates > 2.7)
+
+
+def _fake_solution(knots, t, forces):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(knots=list(knots), extra={"point_forces": {"t": list(t), **forces}})
+
+
+def test_element_ringing_marks_the_elements_of_an_alternating_stretch_and_both_sides_of_its_ends():
+    """Mesh refinement splits the elements whose points ring (refine.element_ringing): a smooth force
+    marks none; a force alternating by +-a on the points of elements 3 and 4 (of 8, Hermite-Simpson's
+    layout: ends and midpoints) marks those elements by 8a/3 and their neighbours, whose stencils
+    reach into the stretch, by less; an element end counts for the elements on both of its sides."""
+    from ocframe.solver.refine import element_ringing
+
+    knots = np.linspace(0.0, 1.0, 9)
+    t = np.linspace(0.0, 1.0, 17)  # ends and midpoints
+    smooth = 300.0 + 50.0 * t - 20.0 * t * t
+    assert np.all(element_ringing(_fake_solution(knots, t, {"F_y_toe": smooth.tolist()})) < 1e-9)
+    wiggle = smooth.copy()
+    wiggle[7:10] += 40.0 * np.array([1.0, -1.0, 1.0])  # the points of element 3 and the start of 4
+    out = element_ringing(_fake_solution(knots, t, {"F_x_toe": smooth.tolist(), "F_y_toe": wiggle.tolist()}))
+    assert out.shape == (8,)
+    assert out[3] == out.max() and out[4] == out.max()  # t[8] = 0.5 ends element 3 and starts 4
+    assert np.all(out[[0, 7]] < 1e-9)  # beyond the stencils' reach
+
+
+def test_ringing_tol_is_checked_and_auto_is_two_percent_of_the_body_weight():
+    import pytest
+
+    from ocframe.core.errors import OcframeError
+    from ocframe.solver.refine import ringing_tol
+
+    assert ringing_tol({}, "x.toml", 663.0) == pytest.approx(13.26)
+    assert ringing_tol({"ringing_tol": "off"}, "x.toml", 663.0) == np.inf
+    assert ringing_tol({"ringing_tol": 5}, "x.toml", 663.0) == 5.0
+    for bad in (-1.0, "loud", True):
+        with pytest.raises(OcframeError, match=r"x\.toml: \[solver\] ringing_tol: expected a positive force in N"):
+            ringing_tol({"ringing_tol": bad}, "x.toml", 663.0)

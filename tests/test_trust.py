@@ -178,8 +178,11 @@ def test_mesh_refinement_to_one_percent_of_the_body_weight_says_what_it_reached(
     target = 0.01 * model.total_mass * model.gravity
     p.solver.update(residual_tol="auto", mesh_rounds=0)
     short = solve(p)
+    last = short.extra["mesh_refinement"][-1]
     assert short.extra["mesh_target"] == {"residual_tol": pytest.approx(target), "rounds": 0,
-                                          "reached": short.extra["mesh_refinement"][-1]["max_residual"] <= target}
+                                          "ringing_tol": pytest.approx(2 * target),  # no force held: 0 N
+                                          "max_residual": last["max_residual"], "max_ringing": 0.0,
+                                          "reached": last["max_residual"] <= target}
     p.solver.update(mesh_rounds=4)
     sol = solve(p)
     assert sol.extra["mesh_target"]["reached"] and sol.extra["physics"]["eom_residual"]["max"] <= target

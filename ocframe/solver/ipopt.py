@@ -125,7 +125,7 @@ def run_ipopt(model, problem, progress=None, start=None):
 
     solver = dict(problem.solver)
     hessian = solver.pop("hessian", "exact")
-    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "mesh_rounds", "hold_margin"):
+    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "ringing_tol", "mesh_rounds", "hold_margin"):
         solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{problem.path.name}: [solver] hessian: expected \"exact\" or "
@@ -138,7 +138,7 @@ def run_ipopt(model, problem, progress=None, start=None):
     if solver:
         raise OcframeError(f"{problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
                            "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol, "
-                           "mesh_rounds and hold_margin")
+                           "ringing_tol, mesh_rounds and hold_margin")
     nlp = OcframeNLP(model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []

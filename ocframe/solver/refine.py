@@ -10,7 +10,7 @@ import numpy as np
 
 import ocframe.core.registry as _registry
 from ocframe.core.errors import OcframeError
-from ocframe.model.physics import residual
+from ocframe.model.physics import residual, ringing
 from ocframe.problem.modes import refines
 from ocframe.transcription.spline import interval_of
 
@@ -178,21 +178,25 @@ def refine_mesh(stage, sol, progress):
     tol = residual_tol(stage.solver, stage.name, stage.problems)
     if tol is None:
         return sol
+    model = stage.parts(sol)[0].built.ctx.model
+    weight = model.total_mass * model.gravity
     if tol == "auto":
-        model = stage.parts(sol)[0].built.ctx.model
-        tol = AUTO_RESIDUAL * model.total_mass * model.gravity
+        tol = AUTO_RESIDUAL * weight
+    ring_tol = ringing_tol(stage.solver, stage.name, weight)
     rounds = int(stage.solver.get("mesh_rounds", 4))
     history = []
     for k in range(rounds + 1):
         parts = stage.parts(sol)
         worst = [element_residuals(part) for part in parts]
-        bad = [np.nonzero(w > tol)[0] for w in worst]
+        rings = [element_ringing(part) for part in parts]
+        bad = [np.nonzero((w > tol) | (r > ring_tol))[0] for w, r in zip(worst, rings)]
         history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
+                        "max_ringing": max(float(r.max()) for r in rings),
                         "split": sum(map(len, bad)), "status": sol.status_msg})
         if len(parts) > 1 or sol.phases:
             history[-1]["per_phase"] = {part.extra["phase"]["name"]: {
-                "elements": len(w), "max_residual": float(w.max()), "split": len(b)}
-                for part, w, b in zip(parts, worst, bad)}
+                "elements": len(w), "max_residual": float(w.max()), "max_ringing": float(r.max()), "split": len(b)}
+                for part, w, r, b in zip(parts, worst, rings, bad)}
         if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
             break
         for problem, part, b in zip(stage.problems, parts, bad):
@@ -201,9 +205,50 @@ def refine_mesh(stage, sol, progress):
         new = refine_dense(stage, stage.solve(sol, warm=False), progress)
         sol = stage.continued(new, sol)
     sol.extra["mesh_refinement"] = history
-    sol.extra["mesh_target"] = {"residual_tol": tol, "reached": history[-1]["max_residual"] <= tol,
+    last = history[-1]
+    sol.extra["mesh_target"] = {"residual_tol": tol, "ringing_tol": ring_tol if math.isfinite(ring_tol) else None,
+                                "reached": last["max_residual"] <= tol and last["max_ringing"] <= ring_tol,
+                                "max_residual": last["max_residual"], "max_ringing": last["max_ringing"],
                                 "rounds": len(history) - 1}
     return sol
+
+
+def element_ringing(sol):
+    """Largest ringing (N, model.physics.ringing) of a held force at the points of each element:
+    an element end counts for both elements it ends, so that the split brackets the point. Zero
+    for every element where no force is held at the parameterization's points."""
+    k = np.asarray(sol.knots, float)
+    out = np.zeros(len(k) - 1)
+    points = sol.extra.get("point_forces") or {}
+    t = np.asarray(points.get("t", []), float)
+    if len(t) < 5:
+        return out
+    dev = np.max([ringing(t, np.asarray(v, float))[:, 0] for key, v in points.items() if key != "t"], axis=0)
+    # left and right element of each point (the same inside an element)
+    right = np.clip(np.searchsorted(k, t, side="right") - 1, 0, len(out) - 1)
+    left = np.clip(np.searchsorted(k, t, side="left") - 1, 0, len(out) - 1)
+    np.maximum.at(out, right, dev)
+    np.maximum.at(out, left, dev)
+    return out
+
+
+#: ``[solver] ringing_tol = "auto"`` (the default where mesh refinement runs): the ringing of a held
+#: force a mesh is refined to, as a fraction of the body weight.
+AUTO_RINGING = 0.02
+
+
+def ringing_tol(solver, name, weight):
+    """``[solver] ringing_tol`` checked: the ringing (N) above which mesh refinement splits an element
+    ("auto", the default: AUTO_RINGING of the body weight ``weight``; "off": never, inf)."""
+    tol = solver.get("ringing_tol", "auto")
+    if tol == "auto":
+        return AUTO_RINGING * weight
+    if tol == "off":
+        return math.inf
+    if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:
+        raise OcframeError(f"{name}: [solver] ringing_tol: expected a positive force in N, \"auto\" (2 % of the "
+                           f"body weight) or \"off\", given {tol!r}")
+    return float(tol)
 
 
 def element_residuals(sol):

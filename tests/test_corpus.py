@@ -154,3 +154,33 @@ def test_model_with_nothing_actuated_solves_saves_and_loads(tmp_path, capsys):
     assert traj["tau"].shape == (len(traj["t"]), 0)
     assert main(["plot", str(tmp_path), "--no-gif"]) == 0
     assert not (tmp_path / "torques.png").exists() and (tmp_path / "stick.png").exists()
+
+
+# ---- bounds for some joints only --------------------------------------------------------------------------
+@pytest.mark.parametrize("mode", ["knots", "dense"])
+def test_torque_bounds_table_naming_some_joints(mode, tmp_path):
+    """A table lower/upper = { joint = value } that leaves a joint out gives that joint no bound:
+    its rows (-inf, tau, inf) are no constraint (they reached Pyomo as (None, body, None), which it
+    refuses), and the named joint's bound holds."""
+    p = tmp_path / "p.toml"
+    p.write_text(f'extends = "{corpus.CORPUS / "swing-up-partial-torque-bounds.toml"}"\n'
+                 f'[parameterization]\nplugin = "collocation"\nN = 10\nmode = "{mode}"\n')
+    sol = solve(p)
+    assert sol.success and sol.objective == pytest.approx(23.7758, rel=1e-5)
+    tau = sol.trajectory(sol.grid())["tau"]
+    assert tau[:, 1].max() == pytest.approx(12.0, abs=1e-4) and tau[:, 1].min() >= -12.0 - 1e-4
+    assert tau[:, 0].max() > 8.0  # the shoulder is free (7.4 N m at most without the elbow's bound)
+    # Each bound on a torque variable became the variable's bounds (docs/problems.md): the elbow's only.
+    tau_var = sol.built.transcription.model.tau
+    assert {tau_var[p, 0].bounds for p, j in tau_var if j == 0} == {(None, None)}
+    assert (-12.0, 12.0) in {tau_var[p, 1].bounds for p, j in tau_var if j == 1}
+
+
+def test_torque_bounds_table_naming_no_joint(tmp_path):
+    """A table that names no joint bounds nothing: the constraint has no row, the optimum is the
+    base file's."""
+    p = tmp_path / "p.toml"
+    p.write_text(f'extends = "{corpus.CORPUS / "swing-up-partial-torque-bounds.toml"}"\n'
+                 '[[constraints]]\nplugin = "torque-bounds"\nlower = {}\n')
+    sol = solve(p)
+    assert sol.success and sol.objective == pytest.approx(23.7758, rel=1e-5)

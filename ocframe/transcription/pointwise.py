@@ -213,7 +213,8 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
 
     symbols: the candidate input symbols; point_vars(p) -> {symbol: VarData} for the p-th point;
     param_values (P, n_par). lower/upper broadcast to (P, n_rows); None or +-inf means unbounded.
-    mask (P, n_rows) bool: only these rows (a point left without any is left out).
+    mask (P, n_rows) bool: only these rows (a point left without any is left out); a row unbounded
+    on both sides is left out as well.
     """
     rows = as_rows(exprs)
     inputs = used_inputs(rows, symbols)
@@ -222,6 +223,9 @@ def add_constraint_family(block, name, exprs, symbols, point_vars, params, param
     lo = np.broadcast_to(np.asarray(-np.inf if lower is None else lower, float), (P, m)).copy()
     up = np.broadcast_to(np.asarray(np.inf if upper is None else upper, float), (P, m)).copy()
     par = np.asarray(param_values, float).reshape(P, len(params))
+    free = np.isneginf(lo) & np.isposinf(up)  # no bound on either side (a joint a table leaves out)
+    if free.any():  # is no constraint: Pyomo refuses a row (None, body, None)
+        mask = ~free if mask is None else np.asarray(mask, bool).reshape(P, m) & ~free
     if mask is not None:
         mask = np.asarray(mask, bool).reshape(P, m)
         some = mask.any(axis=1)

@@ -65,7 +65,8 @@ def test_equal_torque_bounds_make_the_joint_passive():
     interpolant: held as rows tau = 0 they outnumbered its variables ("too few degrees of
     freedom"). Fixed, the problem is the passive-grip giant circle's, to the iteration."""
     sol = solve(corpus.CORPUS / "giant-grip-bounds.toml", overrides={"mode": "dense", "N": 12})
-    ref = solve(ROOT / "examples" / "giant-circle" / "giant.toml", overrides={"mode": "dense", "N": 12})
+    ref = solve(ROOT / "examples" / "giant-circle" / "giant.toml",
+                overrides={"mode": "dense", "N": 12, "scheme": "hermite-simpson", "residual_tol": "off"})
     assert sol.success and ref.success
     assert sol.objective == pytest.approx(ref.objective, rel=1e-6)
     assert any("grip" in w and "passive" in w for w in sol.extra["warnings"])

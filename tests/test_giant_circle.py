@@ -18,7 +18,8 @@ def model():
 
 @pytest.fixture(scope="module")
 def sol():
-    return solve(HERE / "giant.toml", overrides={"N": N})
+    # Hermite-Simpson on a fixed mesh: the test below finds its collocation points on the grid.
+    return solve(HERE / "giant.toml", overrides={"N": N, "scheme": "hermite-simpson", "residual_tol": "off"})
 
 
 def test_lumped_model(model):

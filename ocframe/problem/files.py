@@ -8,6 +8,40 @@ from ocframe.core.errors import OcframeError
 from ocframe.problem.phases import load_phases
 from ocframe.problem.problem import TOP_KEYS, problem_from, read_toml
 
+#: The tables whose options are a plugin's: an option ``file`` there names a file (tracking's record,
+#: marker-tracking's C3D trial), also in a table nested in them (``with = { plugin, file }``).
+PLUGIN_TABLES = ("parameterization", "cost", "constraints")
+
+
+def rebased(data: dict, directory: Path) -> dict:
+    """``data`` (a problem file's tables, or a phase's) with its relative paths made absolute from
+    ``directory``, the folder of the file that states them: ``model``, ``[guess] from`` and every
+    plugin option ``file``, in each phase too. A path given as a parameter ("$name") is left as is:
+    its value is read relative to the problem file."""
+    def path(value):
+        if not isinstance(value, str) or value.startswith("$") or not value.strip():
+            return value
+        return str((directory / value).resolve())
+
+    def files(obj):
+        if isinstance(obj, dict):
+            return {k: path(v) if k == "file" else files(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [files(v) for v in obj]
+        return obj
+
+    out = dict(data)
+    if "model" in out:
+        out["model"] = path(out["model"])
+    if isinstance(out.get("guess"), dict) and "from" in out["guess"]:
+        out["guess"] = {**out["guess"], "from": path(out["guess"]["from"])}
+    for key in PLUGIN_TABLES:
+        if key in out:
+            out[key] = files(out[key])
+    if isinstance(out.get("phases"), list):
+        out["phases"] = [rebased(ph, directory) if isinstance(ph, dict) else ph for ph in out["phases"]]
+    return out
+
 
 def read_merged(path: Path, chain=()) -> dict:
     data = read_toml(path)
@@ -16,10 +50,7 @@ def read_merged(path: Path, chain=()) -> dict:
     base_path = (path.parent / data.pop("extends")).resolve()
     if base_path in chain:
         raise OcframeError(f"{path.name}: extends: {base_path.name} extends itself (a cycle)")
-    base = read_merged(base_path, chain + (base_path,))
-    if isinstance(base.get("model"), str) and not base["model"].startswith("$"):
-        # The inherited model path is relative to the file that wrote it.
-        base["model"] = str((base_path.parent / base["model"]).resolve())
+    base = rebased(read_merged(base_path, chain + (base_path,)), base_path.parent)
     merged = dict(base)
     for key, value in data.items():
         if key == "parameters":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -185,3 +186,35 @@ def test_torque_bounds_table_naming_no_joint(tmp_path):
                  '[[constraints]]\nplugin = "torque-bounds"\nlower = {}\n')
     sol = solve(p)
     assert sol.success and sol.objective == pytest.approx(23.7758, rel=1e-5)
+
+
+# ---- more input users write wrong: one line naming the key --------------------------------------------------
+@pytest.mark.parametrize("text, words", [
+    ("constraints = 3", "constraints: expected [[constraints]] tables"),
+    ("parameters = 3", "parameters: expected a table"),
+    ("guess = 3", "guess: expected a table"),
+    ("model = 3", "model: expected a file name"),
+    ("report = 3", "report: expected a table"),
+    ("constraints = [3]", "constraints #1: expected a [[constraints]] table"),
+    ("[solver]\nrefine = 2.5", "[solver] refine: expected an integer >= 0"),
+    ("[solver]\nmesh_rounds = -1", "[solver] mesh_rounds: expected an integer >= 0"),
+    ("[solver]\nresidual_tol = \"autp\"", "[solver] residual_tol: expected a positive residual in N m, \"auto\" or \"off\""),
+    ("[solver]\nringing_tol = 0", "[solver] ringing_tol: expected a positive force in N"),
+    ("[solver]\nhold_margin = -0.1", "[solver] hold_margin: expected a fraction >= 0"),
+    ("[solver]\nhessian = \"bfgs\"", "[solver] hessian: expected \"exact\" or \"limited-memory\""),
+    ("[solver]\nipopt = 3", "[solver] ipopt: expected a table of Ipopt's options"),
+    ("[solver]\nrefin = 3", "[solver]: unknown key 'refin'; the keys are hessian, ipopt, refine"),
+    # the guess is read when the problem is built
+    ("[guess]\npostures = { t = 0.5, q = [0.5] }", "[guess] postures: expected a list of tables"),
+    ("[guess]\npostures = [{ t = -0.1, q = [0.5] }]", "[guess] postures[0].t: expected a time >= 0 in seconds, given -0.1"),
+    ("[guess]\npostures = [{ t = \"half\", q = [0.5] }]", "[guess] postures[0].t: expected a time >= 0"),
+    ("[guess]\npostures = [{ t = 0.5, q = [0.5], qd = [0.0] }]", "[guess] postures[0]: expected a table { t = <s>, q"),
+    ("[guess]\ninitial = [0.0]\npostures = [{ t = 0.0, q = [0.5] }]", "[guess]: two postures at t = 0 s"),
+])
+def test_bad_tables_are_refused_in_one_line(tmp_path, text, words):
+    """Refused naming the file and the key: the tables by load_problem, before any solve (a [solver]
+    value was read only after the first one, by float()), the guess's postures when it is built."""
+    p = tmp_path / "p.toml"
+    p.write_text(f'extends = "{corpus.CORPUS / "double-integrator.toml"}"\n{text}\n')
+    with pytest.raises(Exception, match="^p.toml: " + re.escape(words)):
+        solve(p)

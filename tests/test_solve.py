@@ -181,7 +181,7 @@ def test_unknown_parameter_override():
 
 
 def test_ill_typed_parameter_override():
-    with pytest.raises(OcframeError, match=r"--set N='four': expected a int"):
+    with pytest.raises(OcframeError, match=r"--set N='four': expected an integer like the default 4"):
         load_problem(DOUBLE_INTEGRATOR, {"N": "four"})
 
 

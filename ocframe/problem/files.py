@@ -43,8 +43,33 @@ def rebased(data: dict, directory: Path) -> dict:
     return out
 
 
+#: What each top-level key of a problem file holds (the TOML type a user sees), where a wrong one
+#: reached Python as a TypeError or AttributeError; [parameterization], [cost], [solver], [starts],
+#: duration and [[phases]] say it themselves.
+SHAPES = {"extends": (str, 'a file name, extends = "base.toml"'), "model": (str, 'a file name, model = "gymnast.toml"'),
+          "name": (str, "a string"), "description": (str, "a string"),
+          "parameters": (dict, "a table, [parameters] N = 20"), "guess": (dict, "a table, [guess] initial = [...]"),
+          "report": (dict, 'a table, [report] d = { point = "A6", coordinate = "x", at = "final" }'),
+          "constraints": (list, '[[constraints]] tables, each with plugin = "..."')}
+
+
+def check_shapes(data: dict, where: str) -> None:
+    """One line naming the key when a top-level key (or a phase's) holds the wrong kind of value."""
+    tables = [(data, where)] + [(ph, f"{where}: [[phases]] #{k}") for k, ph in
+                                enumerate(data.get("phases") or [], start=1) if isinstance(ph, dict)]
+    for table, at in tables:
+        for key, (kind, expected) in SHAPES.items():
+            if key in table and not isinstance(table[key], kind):
+                raise OcframeError(f"{at}: {key}: expected {expected}, given {table[key]!r}")
+        for k, c in enumerate(table.get("constraints", []), start=1):
+            if not isinstance(c, dict):
+                raise OcframeError(f"{at}: constraints #{k}: expected a [[constraints]] table with plugin = "
+                                   f"\"...\", given {c!r}")
+
+
 def read_merged(path: Path, chain=()) -> dict:
     data = read_toml(path)
+    check_shapes(data, path.name)
     if "extends" not in data:
         return data
     base_path = (path.parent / data.pop("extends")).resolve()
@@ -79,8 +104,9 @@ def load_problem(path, overrides: dict | None = None):
         if type(params[key]) is float and type(value) is int:
             value = float(value)
         if type(value) is not type(params[key]):
-            raise OcframeError(f"{name}: --set {key}={value!r}: expected a {type(params[key]).__name__} "
-                               f"like the default {params[key]!r}")
+            kind = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(
+                type(params[key]), f"a {type(params[key]).__name__}")
+            raise OcframeError(f"{name}: --set {key}={value!r}: expected {kind} like the default {params[key]!r}")
         params[key] = value
     if "phases" in data:
         return load_phases(path, data, params)

@@ -139,6 +139,46 @@ def starts_spec(value, where) -> dict:
     return out
 
 
+#: The keys of [solver] (docs/problems.md); ocframe.solver reads them.
+SOLVER_KEYS = ("hessian", "ipopt", "refine", "refine_tol", "dense_start", "residual_tol", "ringing_tol",
+               "mesh_rounds", "hold_margin")
+
+
+def solver_spec(value, where) -> dict:
+    """A problem file's [solver], checked when the file is read (before any solve, where a bad value
+    surfaced after the first solve, or as a ValueError from float()): its keys and their types."""
+    if not isinstance(value, dict):
+        raise OcframeError(f"{where}: [solver]: expected a table, e.g. [solver] refine = 5")
+    unknown = [k for k in value if k not in SOLVER_KEYS]
+    if unknown:
+        raise OcframeError(f"{where}: [solver]: unknown key {unknown[0]!r}; the keys are {', '.join(SOLVER_KEYS)}")
+
+    def num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v)
+
+    def fail(key, expected):
+        raise OcframeError(f"{where}: [solver] {key}: expected {expected}, given {value[key]!r}")
+
+    choices = {"hessian": ("exact", "limited-memory"), "dense_start": ("knots", "guess")}
+    for key, allowed in choices.items():
+        if key in value and value[key] not in allowed:
+            fail(key, " or ".join(f'"{c}"' for c in allowed))
+    for key, what in (("refine", "rounds of refinement"), ("mesh_rounds", "rounds of mesh refinement")):
+        if key in value and (not isinstance(value[key], int) or isinstance(value[key], bool) or value[key] < 0):
+            fail(key, f"an integer >= 0 ({what}; 0: none)")
+    if "refine_tol" in value and not (num(value["refine_tol"]) and value["refine_tol"] > 0):
+        fail("refine_tol", "a relative violation > 0, e.g. 1e-6")
+    if "hold_margin" in value and not (num(value["hold_margin"]) and value["hold_margin"] >= 0):
+        fail("hold_margin", "a fraction >= 0 (inf: every constraint on every subinterval)")
+    for key, what in (("residual_tol", "a positive residual in N m"), ("ringing_tol", "a positive force in N")):
+        v = value.get(key)
+        if key in value and v not in ("auto", "off") and not (num(v) and v > 0):
+            fail(key, f'{what}, "auto" or "off"')
+    if "ipopt" in value and not isinstance(value["ipopt"], dict):
+        fail("ipopt", "a table of Ipopt's options, e.g. [solver.ipopt] max_iter = 500")
+    return value
+
+
 def parse_value(text: str):
     """A --set value: TOML syntax (1.5, true, "x", [1, 2]); a bare word is a string."""
     try:
@@ -223,7 +263,7 @@ def problem_from(path: Path, data: dict, params: dict, where: str, problem_name=
         cost=_spec(data["cost"], f"{where}: [cost]", params),
         constraints=constraints,
         guess=resolve(data.get("guess", {}), params, f"{where}: [guess]"),
-        solver=resolve(data.get("solver", {}), params, f"{where}: [solver]"),
+        solver=solver_spec(resolve(data.get("solver", {}), params, f"{where}: [solver]"), where),
         report=resolve(data.get("report", {}), params, f"{where}: [report]"),
         starts=starts_spec(resolve(data.get("starts", {}), params, f"{where}: [starts]"), where),
     )

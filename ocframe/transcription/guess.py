@@ -80,8 +80,18 @@ def _postures(g, n, T, angular):
     if "initial" in g:
         knots_t.append(0.0)
         knots_q.append(angles(g["initial"], n, "initial", angular))
-    for k, p in enumerate(g.get("postures", [])):
-        knots_t.append(float(p["t"]))
+    postures = g.get("postures", [])
+    if not isinstance(postures, list):
+        raise OcframeError("[guess] postures: expected a list of tables, postures = [ { t = 0.5, q = [...] } ], "
+                           f"given {postures!r}")
+    for k, p in enumerate(postures):
+        t = p.get("t") if isinstance(p, dict) else None
+        if not isinstance(p, dict) or set(p) != {"t", "q"}:
+            raise OcframeError(f"[guess] postures[{k}]: expected a table {{ t = <s>, q = [...] }} (t and q only), "
+                               f"given {p!r}")
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t >= 0.0:
+            raise OcframeError(f"[guess] postures[{k}].t: expected a time >= 0 in seconds, given {t!r}")
+        knots_t.append(float(t))
         knots_q.append(angles(p["q"], n, f"postures[{k}].q", angular))
     if "final" in g:
         knots_t.append(T)
@@ -89,8 +99,11 @@ def _postures(g, n, T, angular):
     if not knots_t:
         knots_q = [np.zeros(n)]
         knots_t = [0.0]
-    order = np.argsort(knots_t)
+    order = np.argsort(knots_t, kind="stable")
     kt, kq = np.asarray(knots_t)[order], np.asarray(knots_q)[order]
+    if np.any(np.diff(kt) == 0):
+        raise OcframeError(f"[guess]: two postures at t = {kt[np.flatnonzero(np.diff(kt) == 0)[0]]:g} s (initial is "
+                           "t = 0, final t = T); give each time once")
     if len(kt) == 1:
         return lambda t: (np.tile(kq[0], (len(np.atleast_1d(t)), 1)),
                           np.zeros((len(np.atleast_1d(t)), n)), np.zeros((len(np.atleast_1d(t)), n)))

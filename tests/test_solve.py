@@ -290,12 +290,14 @@ def test_solve_leaves_the_problem_it_is_given_as_it_was():
 
 def test_a_solution_shows_itself_in_a_notebook(tmp_path):
     """Solution._repr_html_ (what Jupyter displays): one table with the status, the costs, the
-    violations and the physics report, the same in memory and loaded from its files."""
+    violations and the physics report, the same in memory and loaded from its files; under it,
+    since import ocframe registers the report view, the interactive report in an iframe."""
     from ocframe import load_problem
 
     sol = solve(load_problem(DATA / "state_constrained.toml", {"scheme": "spline-c3"}))
     page = sol._repr_html_()
-    assert page.startswith("<table>") and page.endswith("</table>")
+    assert page.startswith("<table>") and page.count("</table>") == 1
+    assert page.endswith("</iframe>") and "title='ocframe report'" in page
     for text in ("optimal", "J_s", "equations of motion", "violation"):
         assert text in page
     sol.save(tmp_path)

@@ -66,8 +66,9 @@ class Solution:
     def _repr_html_(self):
         """The summary as a table, for a notebook: status, costs, duration, the largest violation of
         every path constraint on the grid, the physics report, each phase, the warnings; under it
-        the interactive report (:func:`_report_document`: once ocframe.reports.html is imported,
-        or the report.html saved next to a loaded solution)."""
+        the interactive report (:func:`_report_document`: the view ``import ocframe`` registers,
+        which imports ocframe.reports.html on its first call; without a view, the report.html
+        saved next to a loaded solution)."""
         rows = [("problem", self.problem),
                 ("status", f"{'optimal' if self.success else 'FAILED'}: {self.status_msg}"),
                 ("iterations", f"{self.iterations} ({self.wall_time_s:.2f} s in Ipopt)"),

@@ -415,10 +415,29 @@ def _one_line(text):
     return " ".join(str(text).split())
 
 
+def _no_collection_at_exit():
+    """At the process's exit, no last walk of its objects by the cyclic garbage collector: after
+    a solve the heap holds the models of every round, millions of Pyomo objects in reference
+    cycles, and freeing them one by one as the interpreter shuts down took about a second of CPU,
+    a tenth of a short solve (docs/benchmarks.md). gc.freeze() at exit leaves them to the
+    operating system; atexit handlers and the flushing of files still run."""
+    global _EXIT_REGISTERED
+    if not _EXIT_REGISTERED:
+        import atexit
+        import gc
+
+        atexit.register(gc.freeze)
+        _EXIT_REGISTERED = True
+
+
+_EXIT_REGISTERED = False
+
+
 def main(argv=None):
     import logging
     import os
 
+    _no_collection_at_exit()
     p = build_parser()
     args = p.parse_args(argv)
     debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")

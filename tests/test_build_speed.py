@@ -153,3 +153,12 @@ def test_an_impact_is_derived_once(monkeypatch):
         return [str(cd.body) for cd in b.model.component_data_objects(pyo.Constraint) if "momentum" in cd.name]
 
     assert momentum(first) and momentum(again) == momentum(first)
+
+
+def test_the_command_leaves_its_objects_to_the_exit():
+    """ocframe's command registers gc.freeze to run at exit once, however often main() runs in a
+    process: the interpreter then does not free the rounds' models object by object."""
+    code = ("import atexit; from ocframe.cli import main; n = atexit._ncallbacks(); main(['plugins']); "
+            "main(['plugins']); print(atexit._ncallbacks() - n)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip().splitlines()[-1] == "1"

@@ -64,8 +64,10 @@ def interpolated_times(ctx, opts, ends, h, ctimes, at_least=1):
     else:
         tq, wq = np.zeros(0), np.zeros(0)
     extra = np.zeros(0)
+    k = opts["dense_points"]
+    if k < 0:
+        raise ctx.error("dense_points", f"expected a number of points per element >= 0, given {k}")
     if opts["mode"] == "dense":
-        k = opts["dense_points"]
         if k > 0:
             s = np.arange(1, k + 1) / (k + 1)
             extra = (ends[:-1, None] + s[None, :] * h[:, None]).ravel()

@@ -28,9 +28,10 @@ user runs it (``ocframe solve FILE --no-plots``; the main problem is the README'
 ``--repeat`` times each, with ``--baseline TREE`` alternately against the code of another checkout
 (``git worktree add /tmp/base c974614``) on the same files (``--problems DIR``: a copy of the
 examples, so that edits to them do not move the comparison): end-to-end seconds of both, their ratio
-(median of the pairs), Ipopt's seconds and iterations (read back from solution.json), the share of
-the time outside Ipopt's iterations (imports, builds, NLP set-ups, reading, saving; no figures) and
-the optima.
+(median of the pairs), the same for the processes' CPU seconds (which the other processes of a shared
+machine do not inflate), Ipopt's seconds and iterations (read back from solution.json), the share of
+the time outside Ipopt's iterations (imports, builds, NLP set-ups, reading, saving; no figures), of
+the wall time and of the CPU time, and the optima.
 
     python benchmarks/solve.py [--N 20] [--mode dense [--timing] [--oracle]] [--skills] [--phases] [--main [--repeat 2]]
     python benchmarks/solve.py --examples [--baseline /tmp/base] [--problems DIR] [--repeat 2] [--only NAME ...]
@@ -226,20 +227,24 @@ EXAMPLES = [("main", "handstand/constrained.toml"), ("somersault", "somersault/s
 def end_to_end(tree, problem):
     """``ocframe solve PROBLEM --no-plots`` with the code of checkout ``tree``, in a fresh process
     started in an empty directory (so that nothing but PYTHONPATH picks the code): (wall seconds,
-    solution.json, exit code)."""
+    CPU seconds of the process, solution.json, exit code)."""
+    import resource
     import tempfile
     import time
 
     cli = "ocframe.cli" if (tree / "ocframe" / "cli.py").exists() else "ocframe._cli"  # c974614: _cli
     env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{tree / 'plugins'}"}
     with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         done = subprocess.run([sys.executable, "-c", f"import sys; from {cli} import main; sys.exit(main())",
                                "solve", str(problem), "--out", out, "--no-plots"],
                               capture_output=True, text=True, env=env, cwd=out)
         wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
         path = Path(out) / "solution.json"
-        return wall, (json.loads(path.read_text()) if path.exists() else {}), done.returncode
+        return wall, cpu, (json.loads(path.read_text()) if path.exists() else {}), done.returncode
 
 
 def examples(baseline, problems, repeat, only, tree=ROOT):
@@ -252,8 +257,10 @@ def examples(baseline, problems, repeat, only, tree=ROOT):
         print(f"{tree[0]}: {tree[1]} ({git_commit(tree[1])})")
     rows = [(name, Path(problems) / rel) for name, rel in EXAMPLES if not only or name in only]
     head = (f"{'problem':>12} " + (f"{'base s':>8} " if baseline else "") + f"{'now s':>8} "
-            + (f"{'ratio':>6} {'base Ipopt s, it':>17} " if baseline else "")
-            + f"{'now Ipopt s, it':>17} {'outside':>7} " + (f"{'J base':>11} " if baseline else "")
+            + (f"{'ratio':>6} " if baseline else "")
+            + (f"{'base CPU s':>10} " if baseline else "") + f"{'now CPU s':>9} " + (f"{'CPU ratio':>9} " if baseline else "")
+            + (f"{'base Ipopt s, it':>17} " if baseline else "")
+            + f"{'now Ipopt s, it':>17} {'outside':>7} {'CPU outside':>11} " + (f"{'J base':>11} " if baseline else "")
             + f"{'J now':>11}" + (f" {'rel. dJ':>8}" if baseline else ""))
     print(head, flush=True)
     for name, problem in rows:
@@ -263,25 +270,31 @@ def examples(baseline, problems, repeat, only, tree=ROOT):
         for _ in range(repeat):
             for label, tree in trees:
                 runs[label].append(end_to_end(tree, problem))
-        med = {label: statistics.median(w for w, _, _ in r) for label, r in runs.items()}
-        last = {label: r[-1][1] for label, r in runs.items()}
+        med = {label: statistics.median(w for w, _, _, _ in r) for label, r in runs.items()}
+        cpu = {label: statistics.median(c for _, c, _, _ in r) for label, r in runs.items()}
+        last = {label: r[-1][2] for label, r in runs.items()}
 
         def ipopt(label):
             d = last[label]
             return f"{d.get('wall_time_s', float('nan')):.1f}, {d.get('iterations', '-')}"
 
         now = last["now"]
-        share = statistics.median((w - d.get("wall_time_s", float("nan"))) / w for w, d, _ in runs["now"])
+        nan = float("nan")
+        share = statistics.median((w - d.get("wall_time_s", nan)) / w for w, _, d, _ in runs["now"])
+        cpu_share = statistics.median((c - d.get("cpu_time_s", nan)) / c for _, c, d, _ in runs["now"])
         line = f"{name:>12} " + (f"{med['base']:>8.1f} " if baseline else "") + f"{med['now']:>8.1f} "
         if baseline:
             ratio = statistics.median(a[0] / b[0] for a, b in zip(runs["now"], runs["base"]))
-            line += f"{ratio:>6.2f} {ipopt('base'):>17} "
-        line += f"{ipopt('now'):>17} {share:>7.0%} "
+            cpu_ratio = statistics.median(a[1] / b[1] for a, b in zip(runs["now"], runs["base"]))
+            line += f"{ratio:>6.2f} {cpu['base']:>10.1f} {cpu['now']:>9.1f} {cpu_ratio:>9.2f} {ipopt('base'):>17} "
+        else:
+            line += f"{cpu['now']:>9.1f} "
+        line += f"{ipopt('now'):>17} {share:>7.0%} {cpu_share:>11.0%} "
         if baseline:
-            jb, jn = last["base"].get("J", float("nan")), now.get("J", float("nan"))
+            jb, jn = last["base"].get("J", nan), now.get("J", nan)
             line += f"{jb:>11.7g} {jn:>11.7g} {abs(jn - jb) / abs(jb):>8.1e}"
         else:
-            line += f"{now.get('J', float('nan')):>11.7g}"
+            line += f"{now.get('J', nan):>11.7g}"
         print(line, flush=True)
 
 

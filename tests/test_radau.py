@@ -194,6 +194,19 @@ def test_radau_reaches_order_2d_minus_1_at_the_end(pendulum_swing, degree, Ns, o
     assert np.all(observed >= order), (err, observed)
 
 
+@settings(max_examples=8, deadline=None)
+@given(degree=st.integers(2, 4), N=st.integers(3, 8))
+def test_the_error_falls_at_the_scheme_s_rate_whatever_the_mesh(pendulum_swing, degree, N):
+    """Any degree d and mesh N (hypothesis): halving the elements divides the end error of the free
+    swing by at least 2^(2d - 2) for d = 2, 3 and 2^4 for d = 4 (order 2d - 1 = 3, 5, 7, less the
+    coarse meshes' pre-asymptotic scatter). Measured log2 ratios, N = 3 ... 8: d = 2: 2.58-2.88;
+    d = 3: 4.40-5.53; d = 4: 4.26-7.98 (4.26 at N = 5, the only one below 6.2)."""
+    path, ref = pendulum_swing
+    coarse, fine = _end_errors(path, ref, "radau", degree, (N, 2 * N))
+    assert fine > 1e-9  # above what Ipopt's tolerance leaves: the ratio measures the scheme
+    assert math.log2(coarse / fine) >= min(2 * degree - 2, 4), (coarse, fine)
+
+
 def test_hermite_simpson_reaches_order_4_and_radau_beats_it(pendulum_swing):
     """At equal N Radau d = 3 is closer (measured 9.9e-4 against HS's 1.66e-3 at N = 8); at equal
     numbers of points (2N + 1 against dN + 1) d = 3 is not yet (HS N = 12: 2.9e-4, Radau N = 8:

@@ -14,7 +14,10 @@ from conftest import collocation_times, phase
 from ocframe import load_model, load_problem, solve
 
 HERE = Path(__file__).resolve().parent.parent / "examples" / "flyaway"
-SMALL = {"N_swing": 16, "N_flight": 12, "N_landing": 6, "mode": "knots"}
+# Hermite-Simpson on fixed meshes: small and quick; the file's defaults (Radau with mesh rounds)
+# are judged in test_shipped_physics.py.
+SMALL = {"N_swing": 16, "N_flight": 12, "N_landing": 6, "mode": "knots", "scheme": "hermite-simpson",
+         "residual_tol": "off"}
 
 
 @pytest.fixture(scope="module")

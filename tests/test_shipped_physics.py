@@ -42,14 +42,15 @@ def test_the_giant_circle_on_its_defaults():
 
 @pytest.mark.slow
 def test_the_somersault_on_its_defaults():
-    """Radau d = 5, 36 elements: the flight's angular momentum drifts by 5.0e-7 on the saved grid
-    (Hermite-Simpson's N = 40 left 9.0e-4), J = 0.356477 (the lower of its known optima)."""
+    """Radau d = 5, 40 elements: the flight's angular momentum drifts by 3.3e-7 on the saved grid
+    (Hermite-Simpson's N = 40 left 9.0e-4), J = 0.383286 under OpenBLAS's Haswell and Sandybridge
+    kernels alike (at N = 36 the two reached 0.356477 and 0.383286)."""
     sol = solve(EXAMPLES / "somersault" / "somersault.toml")
     assert sol.success
     rep = _judge(sol, load_model(EXAMPLES / "somersault" / "gymnast-flight.toml"))
     assert sol.extra["mesh_target"]["reached"]
     assert len(rep["flight"]) == 1 and rep["flight"][0]["points"] > 1000
-    assert sol.objective == pytest.approx(0.356477, rel=1e-3)
+    assert sol.objective == pytest.approx(0.383286, rel=1e-3)
 
 
 @pytest.mark.slow

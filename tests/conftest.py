@@ -40,3 +40,16 @@ def collocation_times(sol):
     t = np.empty(2 * len(k) - 1)
     t[0::2], t[1::2] = k, (k[:-1] + k[1:]) / 2
     return t
+
+
+def assert_build_refused(path, words):
+    """Building the problem file ``path`` fails with an OcframeError of one line that says each of
+    ``words`` (bad input: the field and the fix, never a traceback)."""
+    import ocframe
+
+    with pytest.raises(ocframe.OcframeError) as exc:
+        ocframe.build(ocframe.load_problem(path))
+    msg = str(exc.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)

@@ -8,6 +8,7 @@ import ezc3d
 import numpy as np
 import pyomo.environ as pyo
 import pytest
+from conftest import assert_build_refused
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from ocframe_std.markers import plane_axes, read_c3d, to_plane, window_frames
@@ -283,12 +284,7 @@ def test_refusals(tmp_path, extra, window, words):
         text = "\n".join(x for x in text.splitlines() if not x.startswith(key + " =")) + "\n"
         text = text.replace("[guess]", line + "\n[guess]")
     p.write_text(text)
-    with pytest.raises(OcframeError) as exc:
-        ocframe.build(ocframe.load_problem(p))
-    msg = str(exc.value)
-    assert "\n" not in msg
-    for w in words:
-        assert w in msg, (w, msg)
+    assert_build_refused(p, words)
 
 
 def test_refuses_a_file_that_is_not_c3d(tmp_path):

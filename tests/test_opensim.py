@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_build_refused
 
 import ocframe
 from ocframe import OcframeError
@@ -183,12 +184,7 @@ HEADER = "Coordinates\nversion=1\nnRows=3\nnColumns=2\ninDegrees=no\nendheader\n
 ])
 def test_bad_motion_files(tmp_path, text, extra, words):
     (tmp_path / "rec.mot").write_text(text)
-    with pytest.raises(OcframeError) as exc:
-        ocframe.build(ocframe.load_problem(_problem(tmp_path, "rec.mot", extra)))
-    msg = str(exc.value)
-    assert "\n" not in msg
-    for w in words:
-        assert w in msg, (w, msg)
+    assert_build_refused(_problem(tmp_path, "rec.mot", extra), words)
 
 
 def test_missing_motion_file(tmp_path):

@@ -10,6 +10,7 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 import sympy as sp
+from conftest import assert_build_refused
 
 import ocframe
 from ocframe import OcframeError
@@ -100,12 +101,7 @@ def test_bad_records(tmp_path, csv_text, extra, words):
     p = _pendulum_problem(tmp_path, csv_text or "t,q_swing\n0,1\n1.5,1\n", extra)
     if extra.startswith("file"):
         p.write_text(p.read_text().replace('file = "rec.csv"\n', ""))
-    with pytest.raises(OcframeError) as exc:
-        ocframe.build(ocframe.load_problem(p))
-    msg = str(exc.value)
-    assert "\n" not in msg
-    for w in words:
-        assert w in msg, (w, msg)
+    assert_build_refused(p, words)
 
 
 def test_record_file_is_what_its_script_makes():

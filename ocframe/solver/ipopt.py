@@ -10,6 +10,7 @@ import numpy as np
 
 from ocframe.core.errors import OcframeError
 from ocframe.problem.modes import refines
+from ocframe.problem.problem import SOLVER_KEYS
 from ocframe.solver.nlp import OcframeNLP
 from ocframe.solver.reading import Solution, read_solution
 from ocframe.transcription.build import Built
@@ -125,8 +126,9 @@ def run_ipopt(model, problem, progress=None, start=None):
 
     solver = dict(problem.solver)
     hessian = solver.pop("hessian", "exact")
-    for key in ("refine", "refine_tol", "dense_start", "residual_tol", "ringing_tol", "mesh_rounds", "hold_margin"):
-        solver.pop(key, None)
+    for key in SOLVER_KEYS:  # every key but Ipopt's own table is ocframe's (the refinement loops')
+        if key not in ("hessian", "ipopt"):
+            solver.pop(key, None)
     if hessian not in ("exact", "limited-memory"):
         raise OcframeError(f"{problem.path.name}: [solver] hessian: expected \"exact\" or "
                            f"\"limited-memory\", given {hessian!r}")
@@ -137,8 +139,7 @@ def run_ipopt(model, problem, progress=None, start=None):
     ipopt_opts.update(user_opts)
     if solver:
         raise OcframeError(f"{problem.path.name}: [solver]: unknown key {next(iter(solver))!r}; "
-                           "the keys are hessian, ipopt, refine, refine_tol, dense_start, residual_tol, "
-                           "ringing_tol, mesh_rounds and hold_margin")
+                           f"the keys are {', '.join(SOLVER_KEYS)}")
     nlp = OcframeNLP(model, hessian=(hessian == "exact"))
     stop = _Interrupt()
     history = []

@@ -84,8 +84,7 @@ def _print_solution(sol, out):
         ring_tol = target.get("ringing_tol")
         verdict = ("" if not target else f" (target {target['residual_tol']:.3g}"
                    + (f", ringing {ring_tol:.3g} N" if ring_tol and mesh[0].get("max_ringing") else "") + ": "
-                   + ("reached" if target["reached"] else f"NOT reached in {target['rounds']} rounds; raise "
-                      "[solver] mesh_rounds or N") + ")")
+                   + ("reached" if target["reached"] else _not_reached(target)) + ")")
         ring = (f", ringing {mesh[0]['max_ringing']:.3g} -> {mesh[-1]['max_ringing']:.3g} N"
                 if mesh[0].get("max_ringing") else "")
         print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
@@ -94,6 +93,13 @@ def _print_solution(sol, out):
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
     print(f"written to {out}/")
+
+
+def _not_reached(target):
+    if target["max_residual"] <= target["residual_tol"] and target.get("ringing_stalled"):
+        return (f"ringing NOT reached in {target['ringing_stalled']} elements that splitting did not quiet: the "
+                "force jumps there, or the torques chatter")
+    return f"NOT reached in {target['rounds']} rounds; raise [solver] mesh_rounds or N"
 
 
 def _print_body(sol, pre):

@@ -77,3 +77,27 @@ def test_ringing_tol_is_checked_and_auto_is_two_percent_of_the_body_weight():
     for bad in (-1.0, "loud", True):
         with pytest.raises(OcframeError, match=r"x\.toml: \[solver\] ringing_tol: expected a positive force in N"):
             ringing_tol({"ringing_tol": bad}, "x.toml", 663.0)
+
+
+def test_an_element_that_two_splits_in_a_row_did_not_quiet_is_split_no_more():
+    """refine.ringing_strikes: a split that left more than 90 % of its element's ringing is a strike
+    for both halves, one that left less clears them, an unsplit element keeps its count; two
+    strikes in a row stop the splitting for ringing there (a jump, chattering torques), one (an
+    impact's boundary layer that smaller elements then resolve) does not."""
+    from ocframe.solver.refine import STALL_STRIKES, ringing_strikes
+
+    assert STALL_STRIKES == 2
+    frac0 = np.linspace(0.0, 1.0, 5)  # 4 elements, 1 and 2 split
+    ring0 = np.array([0.0, 40.0, 40.0, 20.0])
+    assert ringing_strikes(frac0, ring0, None).tolist() == [0, 0, 0, 0]
+    earlier = (frac0, ring0, np.array([False, True, True, False]), np.array([0, 0, 1, 1]))
+    frac1 = np.array([0.0, 0.25, 0.375, 0.5, 0.625, 0.75, 1.0])
+    # element 1's halves ring 39 and 45 (strikes), element 2's 30 and 5 (cleared); element 3,
+    # unsplit, keeps its strike whatever it rings
+    ring1 = np.array([0.0, 39.0, 45.0, 30.0, 5.0, 50.0])
+    strikes = ringing_strikes(frac1, ring1, earlier)
+    assert strikes.tolist() == [0, 1, 1, 0, 0, 1]
+    earlier1 = (frac1, ring1, np.array([False, True, False, True, False, True]), strikes)
+    frac2 = np.array([0.0, 0.25, 0.3125, 0.375, 0.5, 0.5625, 0.625, 0.75, 0.875, 1.0])
+    ring2 = np.array([0.0, 38.0, 12.0, 45.0, 29.0, 1.0, 5.0, 46.0, 20.0])
+    assert ringing_strikes(frac2, ring2, earlier1).tolist() == [0, 2, 0, 1, 1, 0, 0, 2, 0]

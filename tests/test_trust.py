@@ -182,6 +182,7 @@ def test_mesh_refinement_to_one_percent_of_the_body_weight_says_what_it_reached(
     assert short.extra["mesh_target"] == {"residual_tol": pytest.approx(target), "rounds": 0,
                                           "ringing_tol": pytest.approx(2 * target),  # no force held: 0 N
                                           "max_residual": last["max_residual"], "max_ringing": 0.0,
+                                          "ringing_stalled": 0,
                                           "reached": last["max_residual"] <= target}
     p.solver.update(mesh_rounds=4)
     sol = solve(p)

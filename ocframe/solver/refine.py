@@ -184,19 +184,25 @@ def refine_mesh(stage, sol, progress):
         tol = AUTO_RESIDUAL * weight
     ring_tol = ringing_tol(stage.solver, stage.name, weight)
     rounds = int(stage.solver.get("mesh_rounds", 4))
-    history = []
+    history, earlier = [], None
     for k in range(rounds + 1):
         parts = stage.parts(sol)
         worst = [element_residuals(part) for part in parts]
         rings = [element_ringing(part) for part in parts]
-        bad = [np.nonzero((w > tol) | (r > ring_tol))[0] for w, r in zip(worst, rings)]
+        fracs = [fractions(part.knots) for part in parts]
+        strikes = [ringing_strikes(f, r, e) for f, r, e in zip(fracs, rings, earlier or [None] * len(parts))]
+        stalled = [(r > ring_tol) & (n >= STALL_STRIKES) for r, n in zip(rings, strikes)]
+        bad = [np.nonzero((w > tol) | (r > ring_tol) & ~s)[0] for w, r, s in zip(worst, rings, stalled)]
         history.append({"round": k, "elements": sum(map(len, worst)), "max_residual": max(float(w.max()) for w in worst),
                         "max_ringing": max(float(r.max()) for r in rings),
-                        "split": sum(map(len, bad)), "status": sol.status_msg})
+                        "split": sum(map(len, bad)), "ringing_stalled": int(sum(s.sum() for s in stalled)),
+                        "status": sol.status_msg})
         if len(parts) > 1 or sol.phases:
             history[-1]["per_phase"] = {part.extra["phase"]["name"]: {
-                "elements": len(w), "max_residual": float(w.max()), "max_ringing": float(r.max()), "split": len(b)}
-                for part, w, r, b in zip(parts, worst, rings, bad)}
+                "elements": len(w), "max_residual": float(w.max()), "max_ringing": float(r.max()), "split": len(b),
+                "ringing_stalled": int(s.sum())}
+                for part, w, r, b, s in zip(parts, worst, rings, bad, stalled)}
+        earlier = [(f, r, np.isin(np.arange(len(r)), b), n) for f, r, b, n in zip(fracs, rings, bad, strikes)]
         if not any(map(len, bad)) or sol.status not in (0, 1) or k == rounds:
             break
         for problem, part, b in zip(stage.problems, parts, bad):
@@ -209,8 +215,38 @@ def refine_mesh(stage, sol, progress):
     sol.extra["mesh_target"] = {"residual_tol": tol, "ringing_tol": ring_tol if math.isfinite(ring_tol) else None,
                                 "reached": last["max_residual"] <= tol and last["max_ringing"] <= ring_tol,
                                 "max_residual": last["max_residual"], "max_ringing": last["max_ringing"],
-                                "rounds": len(history) - 1}
+                                "ringing_stalled": last["ringing_stalled"], "rounds": len(history) - 1}
     return sol
+
+
+def fractions(knots):
+    """Element ends as fractions of the element span, which a mesh round keeps (a free duration
+    moves them in time)."""
+    k = np.asarray(knots, float)
+    return (k - k[0]) / (k[-1] - k[0])
+
+
+#: A split that left more than this fraction of its element's ringing did not quiet it; an element
+#: whose lineage had STALL_STRIKES such splits in a row is split no more for ringing. Measured:
+#: the flyaway's landing rang 177 -> 198 -> 110 -> 42 -> 13 N over the rounds (an impact's boundary
+#: layer, resolved once the elements near it are small enough: one strike, then none); the giant
+#: circle's chattering torques at alpha = 0.01 left 0.9-2.7 times the ringing after a split.
+STALL_FRACTION = 0.9
+STALL_STRIKES = 2
+
+
+def ringing_strikes(frac, ring, earlier):
+    """Per element, how many splits in a row of its lineage left more than STALL_FRACTION of the
+    ringing (``earlier``: the round before's element ends as fractions of the span, ringing, split
+    mask and strikes; None in the first round). An unsplit element keeps its count. A force that
+    jumps, or torques that chatter, do not ring less in smaller elements, and splitting there again
+    only adds elements and iterations (docs/problems.md)."""
+    if earlier is None:
+        return np.zeros(len(ring), int)
+    efrac, ering, esplit, estrikes = earlier
+    parent = np.clip(np.searchsorted(efrac, (frac[:-1] + frac[1:]) / 2) - 1, 0, len(ering) - 1)
+    again = ring > STALL_FRACTION * ering[parent]
+    return np.where(esplit[parent], np.where(again, estrikes[parent] + 1, 0), estrikes[parent])
 
 
 def element_ringing(sol):

@@ -166,7 +166,8 @@ def test_torque_bounds_table_naming_some_joints(mode, tmp_path):
     refuses), and the named joint's bound holds."""
     p = tmp_path / "p.toml"
     p.write_text(f'extends = "{corpus.CORPUS / "swing-up-partial-torque-bounds.toml"}"\n'
-                 f'[parameterization]\nplugin = "collocation"\nN = 10\nmode = "{mode}"\n')
+                 f'[parameterization]\nplugin = "collocation"\nN = 10\nmode = "{mode}"\n'
+                 'scheme = "hermite-simpson"\n')  # the base file's scheme: its J (extends replaces the table)
     sol = solve(p)
     assert sol.success and sol.objective == pytest.approx(23.7758, rel=1e-5)
     tau = sol.trajectory(sol.grid())["tau"]

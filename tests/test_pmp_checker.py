@@ -22,6 +22,9 @@ from ocframe.plugin import check_options, elementary_max
 
 DATA = Path(__file__).resolve().parent / "data"
 PROBLEM = DATA / "bang_rotor.toml"
+#: The costate reconstruction reads Hermite-Simpson's dynamics multipliers (Simpson weights on 2N + 1
+#: points); collocation's default, Radau, gets {"available": false} and the reason.
+HS = "hermite-simpson"
 T, D, B, N = 1.0, 1.0, 8.0, 40
 T1 = (T - math.sqrt(T**2 - 4 * D / B)) / 2
 VC = B * T1
@@ -47,6 +50,7 @@ def bang():
     # along the elements' quadratic interpolant of tau too, which cannot jump, and each switch
     # becomes a short interior arc (measured: 0.031 s, about one element) that the checker counts.
     p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
+    p.parameterization.options["scheme"] = HS  # the checker's costate is Hermite-Simpson's
     p.solver["refine"] = 0
     sol = solve(p)
     assert sol.success, sol
@@ -105,7 +109,7 @@ def test_weights_inferred_without_the_cost_options(tmp_path):
     points along the interpolants it holds only on average over the element)."""
     path = tmp_path / "bang.toml"
     path.write_text(PROBLEM.read_text().replace('model = "rotor.toml"', f'model = "{DATA / "rotor.toml"}"')
-                    .replace('N = "$N"', 'N = "$N"\nquadrature = "simpson"'))
+                    .replace('N = "$N"', f'N = "$N"\nquadrature = "simpson"\nscheme = "{HS}"'))
     sol = solve(path, overrides={"alpha": 0.0, "N": N})
     d = sol.save(tmp_path / "bang")
     saved = json.loads((d / "solution.json").read_text())
@@ -119,7 +123,9 @@ def test_weights_inferred_without_the_cost_options(tmp_path):
 
 
 def test_sthenic_is_interior():
-    sol = solve(PROBLEM, overrides={"alpha": 1.0, "N": 20, "scheme": "collocation"})
+    p = load_problem(PROBLEM, {"alpha": 1.0, "N": 20, "scheme": "collocation"})
+    p.parameterization.options["scheme"] = HS
+    sol = solve(p)
     assert sol.success
     plugin, opts = _checker()
     r = plugin.check(sol, opts)
@@ -140,6 +146,16 @@ def test_spline_c3_pmp_unavailable():
     assert r["pmp"]["available"] is False and "spline-c3" in r["pmp"]["reason"]
     assert r["joints"]["x"]["pmp_agreement"] is None
     assert r["joints"]["x"]["fractions"]["interior"] >= 0.9
+
+
+def test_radau_pmp_unavailable():
+    """Collocation's default scheme, Radau: no costate yet, and the reason says how to get one."""
+    sol = solve(PROBLEM, overrides={"alpha": 1.0, "N": 6, "scheme": "collocation"})
+    assert sol.parameterization["scheme"] == "radau"
+    plugin, opts = _checker()
+    r = plugin.check(sol, opts)
+    assert r["pmp"]["available"] is False and "Hermite-Simpson only" in r["pmp"]["reason"]
+    assert r["joints"]["x"]["pmp_agreement"] is None
 
 
 def test_maximizer():

@@ -147,6 +147,8 @@ qd = 0.0
 [guess]
 initial = [0.0]
 final = [-1.5707963267948966]
+[solver]
+residual_tol = "off"  # the errors are measured per fixed mesh N: no mesh rounds
 """
 
 
@@ -238,6 +240,8 @@ q = [0.0, 1.5, -1.5707963267948966, 2.0, 0.5, -0.5]
 qd = [0.5, 4.0, 3.0, -4.0, 3.0, -5.0]
 [guess]
 initial = [0.0, 1.5, -1.5707963267948966, 2.0, 0.5, -0.5]
+[solver]
+residual_tol = "off"  # the drift is measured per fixed mesh N: no mesh rounds
 """
 
 

@@ -253,6 +253,8 @@ q = [0.0, 1.0, 0.3, 1.2, -0.4]
 qd = [1.0, 3.0, 6.0, -4.0, 5.0]
 [guess]
 initial = [0.0, 1.0, 0.3, 1.2, -0.4]
+[solver]
+residual_tol = "off"  # the rates are measured per fixed mesh N: no mesh rounds
 """
 
 

@@ -97,7 +97,13 @@ def test_floating_handstand_equals_the_fixed_root_one(N):
     with OpenBLAS's Sandybridge kernels, N = 10: the fixed-root re-solve went from J = 0.8066 to
     0.7929 while the floating one stayed)."""
     over = {"N": N, "alpha": 1.0, "mode": "knots"}
-    fixed_problem = lambda: load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})  # noqa: E731
+
+    def fixed_problem():  # on floating.toml's transcription: Hermite-Simpson, no mesh rounds (it pins them)
+        p = load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})
+        p.parameterization.options["scheme"] = "hermite-simpson"
+        p.solver["residual_tol"] = "off"
+        return p
+
     floating_problem = lambda: load_problem(HANDSTAND / "floating.toml", over)  # noqa: E731
     fixed = solve(fixed_problem())
     assert fixed.success
@@ -135,9 +141,17 @@ def test_minimum_time_double_integrator(D):
     """T* = 2 sqrt(D) exactly with |u| <= 1 held at the collocation points only (dense mode without
     refinement). Refined, as by default, the bound holds along the collocation's interpolant of u
     too, which cannot jump: the switching element takes a little longer (measured 7.2e-4 T* at
-    every D)."""
+    every D). On Hermite-Simpson, whose torque at t = 0 is a collocation value: Radau's (the
+    default) first point is not one, its torque there is free and the first element's interpolant
+    rises from it (measured 0 -> 1.37); Radau's T* is tests/test_radau.py's."""
     T = 2 * np.sqrt(D)
-    p = load_problem(DATA / "mintime.toml", {"D": D})
+
+    def problem():
+        p = load_problem(DATA / "mintime.toml", {"D": D})
+        p.parameterization.options["scheme"] = "hermite-simpson"
+        return p
+
+    p = problem()
     p.solver["refine"] = 0
     points = solve(p)
     assert points.success
@@ -150,7 +164,7 @@ def test_minimum_time_double_integrator(D):
     np.testing.assert_allclose(u[t > T / 2 + h], -1.0, atol=1e-6)
     assert points.knots[-1] == pytest.approx(T)
     assert tr["q"][-1, 0] == pytest.approx(D, abs=1e-8)
-    sol = solve(DATA / "mintime.toml", overrides={"D": D})
+    sol = solve(problem())
     assert sol.success and sol.parameterization["mode"] == "dense"
     assert T < sol.duration < (1 + 2e-3) * T
     assert max(v["relative"] for v in sol.violations.values()) <= 1e-6

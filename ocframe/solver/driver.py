@@ -23,7 +23,15 @@ from ocframe.problem.problem import Problem
 from ocframe.results.solution import Solution
 from ocframe.solver.ipopt import solve_built
 from ocframe.solver.phases import solve_phases
-from ocframe.solver.refine import Stage, count_earlier, held_pieces, hold_margin, refine_dense, refine_mesh
+from ocframe.solver.refine import (
+    Stage,
+    count_earlier,
+    held_pieces,
+    hold_margin,
+    refine_dense,
+    refine_mesh,
+    residual_tol,
+)
 from ocframe.transcription.build import build
 
 
@@ -40,6 +48,7 @@ def solve(problem, *, guess=None, progress=None, overrides=None) -> "Solution":
     if isinstance(problem, PhasedProblem):
         return solve_phases(problem, guess=guess, progress=progress)
     problem = copy.deepcopy(problem)
+    residual_tol(problem.solver, problem.path.name, [problem])  # bad input fails before the first solve
     guess, start = knots_start(problem, guess, progress)
     if start is not None and start.message == "interrupted by the user":
         return start

@@ -1,10 +1,14 @@
-"""Direct collocation, Hermite-Simpson (separated form), with q and q' as first-order states, or
-(``scheme = "radau"``) orthogonal collocation on Legendre-Gauss-Radau points of degree ``degree``,
-ocframe_std/radau.py, which shares the mesh, the interpolated points and the options below.
+"""Direct collocation: orthogonal collocation on Legendre-Gauss-Radau points of degree ``degree``
+(``scheme = "radau"``, the default, d = 3: ocframe_std/radau.py, which shares the mesh, the
+interpolated points and the options below), or Hermite-Simpson (``scheme = "hermite-simpson"``,
+separated form, described here), with q and q' as first-order states. Radau d = 3 with the mesh
+rounds ([solver] residual_tol, "auto" by default for collocation) is what met the accuracy targets
+of the measured skills; Hermite-Simpson's held contact forces can alternate between points, which
+Radau's cannot (docs/collocation.md).
 
-N elements (equal, or the fractions of ``mesh``) of lengths h_k; the collocation points are the
-element ends (nodes) and midpoints, 2N + 1 of them. There Pyomo holds q, q', q'' and tau as
-variables; the collocation equations are linear,
+Hermite-Simpson: N elements (equal, or the fractions of ``mesh``) of lengths h_k; the collocation
+points are the element ends (nodes) and midpoints, 2N + 1 of them. There Pyomo holds q, q', q''
+and tau as variables; the collocation equations are linear,
 
     q_{k+1} = q_k + h/6 (q'_k + 4 q'_m + q'_{k+1}),   q_m = (q_k + q_{k+1})/2 + h/8 (q'_k - q'_{k+1}),
 
@@ -288,12 +292,13 @@ def _evaluators(m, ctx, ends, h, free):
 
 plugin = Plugin(
     name="collocation",
-    description="Direct collocation, Hermite-Simpson (q, q' states, q'' and tau at nodes and midpoints) "
-                "or Legendre-Gauss-Radau of degree d",
+    description="Direct collocation, Legendre-Gauss-Radau of degree d (the default) or Hermite-Simpson "
+                "(q, q' states, q'' and tau at nodes and midpoints)",
     options={
         "N": Option(20, "number of elements", kind="int"),
-        "scheme": Option("hermite-simpson", "'hermite-simpson' (element ends and midpoints) or 'radau' "
-                         "(orthogonal collocation: the element start and its d Radau points)", kind="str",
+        "scheme": Option("radau", "'radau' (orthogonal collocation: the element start and its d Radau points; "
+                         "the default, measured the fastest to the accuracy targets with the mesh rounds, "
+                         "docs/collocation.md) or 'hermite-simpson' (element ends and midpoints)", kind="str",
                          choices=("hermite-simpson", "radau")),
         "degree": Option(3, "scheme = 'radau': degree d >= 1 of the element's polynomials (d points per "
                          "element, order 2d - 1 at the element ends)", kind="int"),

@@ -245,6 +245,10 @@ def costate(solution):
                     "adjoint equation makes lambda_p/w_p a costate (the 'agreement' would hold for any "
                     "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\".")
         return f"parameterization {plugin!r}: costate reconstruction is implemented for collocation only"
+    if info.get("scheme", "hermite-simpson") != "hermite-simpson":
+        return (f"collocation scheme {info['scheme']!r}: costate reconstruction is implemented for "
+                "Hermite-Simpson only (Simpson weights on 2N + 1 points); re-solve with [parameterization] "
+                "scheme = \"hermite-simpson\"")
     dyn = solution.multipliers.get("dynamics")
     if dyn is None:
         return "no multipliers of the 'dynamics' family in the solution"

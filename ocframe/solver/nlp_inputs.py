@@ -3,8 +3,6 @@ its points depend on the NLP primals (:class:`Inputs`: values, Jacobian and Hess
 values by the chain rule), and a fixed COO pattern that sums duplicates (:class:`Scatter`)."""
 from __future__ import annotations
 
-from functools import cached_property
-
 import numpy as np
 
 from ocframe.transcription.pointwise import FamilyData
@@ -24,21 +22,6 @@ class Scatter:
         return np.bincount(self.target, weights=values, minlength=len(self.rows))
 
 
-def _csr(data, rows, cols, shape):
-    """A CSR matrix summing duplicates. scipy.sparse is imported here, not with the module, so that
-    ocframe.solver.nlp can keep Pyomo from importing more of scipy before anything imports it."""
-    import scipy.sparse as sps
-
-    return sps.csr_matrix((data, (rows, cols)), shape=shape)
-
-
-def _positions(mask):
-    """Each True entry's index among mask's True entries (in mask[...] order), -1 elsewhere."""
-    pos = np.full(mask.shape, -1, np.int64)
-    pos[mask] = np.arange(int(mask.sum()))
-    return pos
-
-
 class Inputs:
     """How one family's inputs at its P points depend on the NLP primals.
 
@@ -46,11 +29,8 @@ class Inputs:
     pointwise q, tau, slacks of a collocation model) or *linear* (a linear Pyomo expression of
     variables: the spline's q(t_p) = B(t_p) c). Linear inputs are held per point as a dense map
     A_p (n_lin, L) onto that point's own columns S_p (L of them, padded), so a local basis (the
-    B-splines) keeps every row and Hessian block local and only structurally nonzero entries enter
-    the patterns. z_p = const_p + (selection, A_p x[S_p]). The chain rule of the Jacobian and
-    Hessian values is one sparse matrix each, built on first use from A_p's nonzeros (a spline's
-    q(t_p) has a few of the L columns): dense batched products over all L columns of every point
-    were half of the main problem's Hessian evaluations (docs/benchmarks.md).
+    B-splines) keeps every row and Hessian block local; the chain rule is batched products and
+    only structurally nonzero entries enter the patterns. z_p = const_p + (selection, A_p x[S_p]).
     """
 
     def __init__(self, fd: FamilyData, resolve, n: int):
@@ -141,33 +121,9 @@ class Inputs:
     def jac_values(self, jv):
         parts = [jv[:, self._jsel].ravel()]
         if self._lin_rows.size:
-            parts.append(self._jmap @ jv.ravel())
+            J = self._dense_jac(jv)[:, self._lin_rows][:, :, self.lin]
+            parts.append((J @ self.A)[self._jmask])
         return np.concatenate(parts)
-
-    @cached_property
-    def _acompact(self):
-        """A's nonzeros per (point, linear input), padded to the most any has: their positions in
-        S_p (-1 where padded) and coefficients (0 there), each (P, n_lin, R)."""
-        p, k, a = np.nonzero(self.A)
-        group = p * len(self.lin) + k  # nondecreasing: np.nonzero's order
-        counts = np.bincount(group, minlength=self.P * len(self.lin))
-        rank = np.arange(len(group)) - np.repeat(np.cumsum(counts) - counts, counts)
-        shape = (self.P, len(self.lin), int(counts.max(initial=0)))
-        idx, val = np.full(shape, -1, np.int64), np.zeros(shape)
-        idx[p, k, rank], val[p, k, rank] = a, self.A[p, k, a]
-        return idx, val
-
-    @cached_property
-    def _jmap(self):
-        """Takes the family's Jacobian values (P, nnz), raveled, to (J_p A_p)[_jmask]."""
-        f = self.f
-        idx, val = self._acompact
-        ent = np.nonzero(np.isin(f.jac_cols, self.lin))[0]
-        k = np.searchsorted(self.lin, f.jac_cols[ent])
-        r = np.searchsorted(self._lin_rows, f.jac_rows[ent])
-        p, e, j = np.nonzero(val[:, k] != 0)
-        return _csr(val[p, k[e], j], _positions(self._jmask)[p, r[e], idx[p, k[e], j]],
-                    p * len(f.jac_rows) + ent[e], (int(self._jmask.sum()), self.P * len(f.jac_rows)))
 
     def gradient(self, jv, w, n):
         """sum_p w_p df/dx for a scalar family (objective term)."""
@@ -202,35 +158,13 @@ class Inputs:
         f = self.f
         parts = [hv[:, self._hs].ravel()]
         if self.lin.size and len(f.hess_rows):
-            parts.append(self._hmap @ hv.ravel())
+            H = np.zeros((self.P, f.n_in, f.n_in))
+            H[:, f.hess_rows, f.hess_cols] = hv
+            H[:, f.hess_cols, f.hess_rows] = hv
+            Hll = H[:, self.lin][:, :, self.lin]
+            full = np.matmul(np.swapaxes(self.A, 1, 2), Hll @ self.A)  # A_p^T H_p A_p
+            parts.append(full[self._hmask])
+            if self._sm.size:
+                Hsl = H[:, self._sel_mixed][:, :, self.lin] @ self.A  # (P, n_mixed, L)
+                parts.append(Hsl[self._smask])
         return np.concatenate(parts)
-
-    @cached_property
-    def _hmap(self):
-        """Takes the family's Hessian values (P, nnz), raveled, to (A_p^T H_p A_p)[_hmask], then
-        (H_p[mixed, lin] A_p)[_smask]. H_p's entry between linear inputs k and l adds
-        A_p[k, a] A_p[l, b] to (a, b) for the nonzeros a of row k and b of row l only."""
-        f, nnz = self.f, len(self.f.hess_rows)
-        hr, hc = f.hess_rows, f.hess_cols
-        idx, val = self._acompact
-        both = np.nonzero(np.isin(hr, self.lin) & np.isin(hc, self.lin))[0]
-        kr, kc = np.searchsorted(self.lin, hr[both]), np.searchsorted(self.lin, hc[both])
-        off = hr[both] != hc[both]  # the lower triangle holds H_p[k, l] for H_p[l, k] too
-        ent = np.concatenate([both, both[off]])
-        k1, k2 = np.concatenate([kr, kc[off]]), np.concatenate([kc, kr[off]])
-        w = val[:, k1][:, :, :, None] * val[:, k2][:, :, None, :]  # (P, entry, nonzero of k1, of k2)
-        p, e, j, i = np.nonzero((w != 0) & (idx[:, k1][:, :, :, None] >= idx[:, k2][:, :, None, :]))
-        out = [_positions(self._hmask)[p, idx[p, k1[e], j], idx[p, k2[e], i]]]
-        src, coef = [p * nnz + ent[e]], [w[p, e, j, i]]
-        n_out = int(self._hmask.sum())
-        if self._sm.size:
-            s_row = np.isin(hr, self._sel_mixed)
-            mixed = np.nonzero((s_row & np.isin(hc, self.lin)) | (np.isin(hc, self._sel_mixed) & np.isin(hr, self.lin)))[0]
-            s = np.searchsorted(self._sel_mixed, np.where(s_row[mixed], hr[mixed], hc[mixed]))
-            k = np.searchsorted(self.lin, np.where(s_row[mixed], hc[mixed], hr[mixed]))
-            p, e, j = np.nonzero(val[:, k] != 0)
-            out.append(n_out + _positions(self._smask)[p, s[e], idx[p, k[e], j]])
-            src.append(p * nnz + mixed[e])
-            coef.append(val[p, k[e], j])
-            n_out += int(self._smask.sum())
-        return _csr(np.concatenate(coef), np.concatenate(out), np.concatenate(src), (n_out, self.P * nnz))

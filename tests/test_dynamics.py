@@ -39,7 +39,6 @@ def mechanics_reference(parents, lengths, masses, coms, inertias, root_angle, ro
     frames[0] = N.orientnew("F0", "Axis", (root_angle, N.z))
     origins[0] = O.locatenew("P0", root_pos[0] * N.x + root_pos[1] * N.y)
     origins[0].set_vel(N, 0)
-    forces = []
     for i in range(1, len(parents)):
         p = parents[i]
         frames[i] = frames[p].orientnew(f"F{i}", "Axis", (q[i - 1], frames[p].z))

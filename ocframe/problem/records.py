@@ -18,7 +18,6 @@ import sympy as sp
 
 from ocframe.core.errors import OcframeError
 
-
 #: Suffixes read as OpenSim motion files (Storage format) rather than CSV.
 OPENSIM_SUFFIXES = (".mot", ".sto")
 

@@ -39,13 +39,7 @@ from pyomo.core.expr.visitor import identify_variables
 from ocframe.core.errors import OcframeError
 from ocframe.core.protocols import AT, Context, Contribution
 from ocframe.transcription.guess import guess_trajectory
-from ocframe.transcription.pointwise import (
-    add_constraint_family,
-    add_integral_family,
-    as_rows,
-    drop_rows,
-    used_inputs,
-)
+from ocframe.transcription.pointwise import add_constraint_family, add_integral_family, as_rows, drop_rows, used_inputs
 from ocframe.transcription.spline import interval_of
 
 __all__ = ["Transcription", "add_pointwise_variables", "guess_trajectory", "add_constraint_family"]

@@ -90,6 +90,8 @@ def _print_solution(sol, out):
         print(f"  mesh refinement: {mesh[0]['elements']} -> {mesh[-1]['elements']} elements, largest "
               f"equations-of-motion residual {mesh[0]['max_residual']:.3g} -> {mesh[-1]['max_residual']:.3g}"
               f"{ring}" + verdict)
+    elif sol.extra.get("mesh_target", {}).get("reason"):  # residual_tol "auto" without a scale
+        print(f"  mesh refinement: off ({sol.extra['mesh_target']['reason']})")
     for w in sol.extra.get("warnings", []) or []:
         print(f"  WARNING: {w}")
     print(f"written to {out}/")

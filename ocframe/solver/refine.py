@@ -170,7 +170,8 @@ def count_earlier(sol, earlier):
 
 
 def refine_mesh(stage, sol, progress):
-    """Mesh refinement on the equations of motion (``[solver] residual_tol``, N m): while the
+    """Mesh refinement on the equations of motion (``[solver] residual_tol``, N m; "auto" by default
+    on collocation, off where the model has no weight, mesh_target saying why): while the
     residual between collocation points exceeds the tolerance in some elements (of any phase),
     halve those elements and solve again from the previous solution, with its dense-mode rounds
     (at most ``mesh_rounds``, default 4). Needs a parameterization with a ``mesh`` option
@@ -181,6 +182,9 @@ def refine_mesh(stage, sol, progress):
     model = stage.parts(sol)[0].built.ctx.model
     weight = model.total_mass * model.gravity
     if tol == "auto":
+        if not weight > 0:  # no scale to refine to: off, and solution.json says why
+            sol.extra["mesh_target"] = {"residual_tol": "off", "reason": NO_WEIGHT}
+            return sol
         tol = AUTO_RESIDUAL * weight
     ring_tol = ringing_tol(stage.solver, stage.name, weight)
     rounds = int(stage.solver.get("mesh_rounds", 4))
@@ -304,20 +308,26 @@ def element_residuals(sol):
 AUTO_RESIDUAL = 0.01
 
 
+#: mesh_target's reason when "auto" has no scale.
+NO_WEIGHT = "residual_tol \"auto\" is 1 % of the body weight, and this model has none: gravity 0 or no mass"
+
+
 def residual_tol(solver, name, problems):
     """``[solver] residual_tol`` checked: None (no mesh refinement), a residual in N (N m for the
     rotational rows), or "auto" (AUTO_RESIDUAL of the body weight, resolved by refine_mesh); every
-    problem's parameterization must have a mesh to refine."""
-    tol = solver.get("residual_tol")
-    if tol is None or tol == "off":
+    problem's parameterization must have a mesh to refine. Not given: "auto" where every problem's
+    parameterization has a mesh (collocation), "off" otherwise (docs/collocation.md)."""
+    meshed = ["mesh" in getattr(_registry.load("parameterizations", problem.parameterization.plugin), "options", {})
+              for problem in problems]
+    tol = solver.get("residual_tol", "auto" if all(meshed) else "off")
+    if tol == "off":
         return None
     where = f"{name}: [solver] residual_tol"
     if tol != "auto" and (not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0):
         raise OcframeError(f"{where}: expected a positive residual in N m, \"auto\" (1 % of the body weight) "
                            f"or \"off\", given {tol!r}")
-    for problem in problems:
-        plugin = _registry.load("parameterizations", problem.parameterization.plugin)
-        if "mesh" not in getattr(plugin, "options", {}):
+    for problem, mesh in zip(problems, meshed):
+        if not mesh:
             raise OcframeError(f"{where}: {problem.parameterization.plugin} has no mesh to refine; "
                                "use plugin = \"collocation\" or remove residual_tol")
     return tol if tol == "auto" else float(tol)

@@ -243,7 +243,8 @@ def costate(solution):
             return ("spline-c3: the dynamics multipliers (knots and Gauss points) equal the cost "
                     "subgradient at tau_p by the tau-stationarity alone; q is a global spline, so no "
                     "adjoint equation makes lambda_p/w_p a costate (the 'agreement' would hold for any "
-                    "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\".")
+                    "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\" "
+                    "and scheme = \"hermite-simpson\".")
         return f"parameterization {plugin!r}: costate reconstruction is implemented for collocation only"
     if info.get("scheme", "hermite-simpson") != "hermite-simpson":
         return (f"collocation scheme {info['scheme']!r}: costate reconstruction is implemented for "

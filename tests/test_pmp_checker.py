@@ -22,8 +22,8 @@ from ocframe.plugin import check_options, elementary_max
 
 DATA = Path(__file__).resolve().parent / "data"
 PROBLEM = DATA / "bang_rotor.toml"
-#: The costate reconstruction reads Hermite-Simpson's dynamics multipliers (Simpson weights on 2N + 1
-#: points); collocation's default, Radau, gets {"available": false} and the reason.
+#: The costate is read from the dynamics multipliers over the points' quadrature weights: Simpson's
+#: on Hermite-Simpson's 2N + 1 points (most tests here), Radau's on collocation's default scheme.
 HS = "hermite-simpson"
 T, D, B, N = 1.0, 1.0, 8.0, 40
 T1 = (T - math.sqrt(T**2 - 4 * D / B)) / 2
@@ -50,7 +50,7 @@ def bang():
     # along the elements' quadratic interpolant of tau too, which cannot jump, and each switch
     # becomes a short interior arc (measured: 0.031 s, about one element) that the checker counts.
     p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
-    p.parameterization.options["scheme"] = HS  # the checker's costate is Hermite-Simpson's
+    p.parameterization.options["scheme"] = HS  # its points h/2 apart (the switch times' tolerance below)
     p.solver["refine"] = 0
     sol = solve(p)
     assert sol.success, sol
@@ -148,14 +148,25 @@ def test_spline_c3_pmp_unavailable():
     assert r["joints"]["x"]["fractions"]["interior"] >= 0.9
 
 
-def test_radau_pmp_unavailable():
-    """Collocation's default scheme, Radau: no costate yet, and the reason says how to get one."""
-    sol = solve(PROBLEM, overrides={"alpha": 1.0, "N": 6, "scheme": "collocation"})
-    assert sol.parameterization["scheme"] == "radau"
+def test_radau_costate_is_the_analytic_one():
+    """Collocation's default scheme, Radau d = 3: y = +lambda_p / w_p with w_p the points' Radau
+    weights (none at t = 0, whose weight is zero) is the analytic costate, and the torque obeys (18)
+    as with Hermite-Simpson. Measured (N = 40): largest error 2.9 % of v_c, at the second switch
+    (the costate's kink), median 1.6 %; agreement 0.96."""
+    p = load_problem(PROBLEM, {"alpha": 0.0, "N": N, "scheme": "collocation"})
+    p.solver.update(refine=0, residual_tol="off")  # the bounds at the points only, as in `bang`
+    sol = solve(p)
+    assert sol.success and sol.parameterization["scheme"] == "radau" and sol.parameterization["degree"] == 3
     plugin, opts = _checker()
     r = plugin.check(sol, opts)
-    assert r["pmp"]["available"] is False and "Hermite-Simpson only" in r["pmp"]["reason"]
-    assert r["joints"]["x"]["pmp_agreement"] is None
+    assert r["pmp"]["available"], r["pmp"]
+    t = np.asarray(r["pmp"]["costate_points"]["t"])
+    y = np.asarray(r["pmp"]["costate_points"]["y"])[:, 0]
+    assert len(t) == 3 * N and t[0] > 0  # every point but t = 0
+    err = np.abs(y - analytic_costate(t))
+    assert err.max() < 0.04 * VC and np.median(err) < 0.02 * VC
+    assert r["joints"]["x"]["pmp_agreement"] >= 0.9 and r["joints"]["x"]["switches"] == 2
+    assert sol.costs["J_e"] == pytest.approx(VC**2, rel=5e-3)
 
 
 def test_maximizer():

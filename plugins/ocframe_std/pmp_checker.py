@@ -14,8 +14,9 @@ Two independent reports per joint (see docs/pmp.md for the theory and the deriva
 
 * **Maximum principle.** For a collocation solution the costate of the generalized momentum is
   y_{n+i}(t_p) = + lambda_p / w_p, lambda_p the Ipopt multiplier of the dynamics residual
-  M q'' + C + G - tau = 0 of joint i at point p and w_p its Simpson weight (derivation and sign in
-  docs/pmp.md). tau_i(t) agrees with the maximum principle where it lies in the set of maximizers
+  M q'' + C + G - tau = 0 of joint i at point p and w_p its quadrature weight: Simpson's for
+  Hermite-Simpson, Radau's for ``scheme = "radau"`` (no costate at its t = 0, whose weight is 0);
+  derivation and sign in docs/pmp.md. tau_i(t) agrees with the maximum principle where it lies in the set of maximizers
   of  y u - beta |u| - c u^2 / 2  over [tau_min, tau_max], beta = xi_e |q_i'|, c the effort weight
   (c = 0: exactly formula (18), with the corrected sign form at q_i' = 0). y is interpolated
   linearly between the collocation points; the switching function is given a relative slack
@@ -36,6 +37,7 @@ import math
 import numpy as np
 
 from ocframe.plugin import OcframeError, Option, Plugin, PluginError, check_options, elementary_max, load_plugin
+from ocframe_std.radau import weights as radau_weights
 
 CLASSES = ("lower", "off", "upper", "interior")
 
@@ -243,23 +245,37 @@ def costate(solution):
             return ("spline-c3: the dynamics multipliers (knots and Gauss points) equal the cost "
                     "subgradient at tau_p by the tau-stationarity alone; q is a global spline, so no "
                     "adjoint equation makes lambda_p/w_p a costate (the 'agreement' would hold for any "
-                    "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\" "
-                    "and scheme = \"hermite-simpson\".")
+                    "tau; at the knots w_p = 0). Re-solve with [parameterization] plugin = \"collocation\".")
         return f"parameterization {plugin!r}: costate reconstruction is implemented for collocation only"
-    if info.get("scheme", "hermite-simpson") != "hermite-simpson":
-        return (f"collocation scheme {info['scheme']!r}: costate reconstruction is implemented for "
-                "Hermite-Simpson only (Simpson weights on 2N + 1 points); re-solve with [parameterization] "
-                "scheme = \"hermite-simpson\"")
     dyn = solution.multipliers.get("dynamics")
     if dyn is None:
         return "no multipliers of the 'dynamics' family in the solution"
     t = np.asarray(dyn["t"], float)
     lam = np.asarray(dyn["values"], float)
-    P = len(t)
-    if P != 2 * int(info.get("N", (P - 1) // 2)) + 1 or P < 3:
-        return f"dynamics multipliers at {P} points, expected 2N + 1 = {2 * info.get('N', 0) + 1}"
-    w = _simpson_weights(t)
-    return t, lam / w[:, None], w
+    P, N = len(t), int(info.get("N", 0))
+    if info.get("scheme", "hermite-simpson") == "radau":
+        d = int(info.get("degree", 0))
+        if P != N * d + 1 or N < 1:
+            return f"dynamics multipliers at {P} points, expected N d + 1 = {N * d + 1}"
+        w = _radau_weights(t, d)
+    else:
+        if P != 2 * N + 1 or P < 3:
+            return f"dynamics multipliers at {P} points, expected 2N + 1 = {2 * N + 1}"
+        w = _simpson_weights(t)
+    keep = w > 1e-12 * w.max()  # Radau's t = 0 (d >= 2): no weight, its tau enters no quadrature
+    return t[keep], lam[keep] / w[keep, None], w[keep]
+
+
+def _radau_weights(times, d):
+    """The points' Radau weights h_k b_j, summed where two elements share an end: the integrals of
+    their Lagrange functions, as _simpson_weights are for Hermite-Simpson (Garg et al. 2010's
+    costate mapping of Legendre-Gauss-Radau collocation: lambda_p / w_p)."""
+    t = np.asarray(times, float)
+    b = radau_weights(d)
+    w = np.zeros(len(t))
+    for k, h in enumerate(np.diff(t[::d])):
+        w[k * d:k * d + d + 1] += h * b
+    return w
 
 
 def _pmp(solution, traj, limits, opts):
@@ -313,7 +329,8 @@ def _pmp(solution, traj, limits, opts):
     at_points = ((taup >= lp - slack) & (taup <= hp + slack)).mean(0)
     out = {
         "available": True,
-        "costate": "y_{n+i}(t_p) = +lambda_p / w_p (Ipopt dynamics multiplier over Simpson weight)",
+        "costate": "y_{n+i}(t_p) = +lambda_p / w_p (Ipopt dynamics multiplier over the point's quadrature "
+                   "weight, Simpson's or Radau's)",
         "weights_source": source,
         "xi_effective": xi.tolist(),
         "effort_weight": c.tolist(),

@@ -73,6 +73,7 @@ def test_ringing_tol_is_checked_and_auto_is_two_percent_of_the_body_weight():
 
     assert ringing_tol({}, "x.toml", 663.0) == pytest.approx(13.26)
     assert ringing_tol({"ringing_tol": "off"}, "x.toml", 663.0) == np.inf
+    assert ringing_tol({}, "x.toml", 0.0) == np.inf  # no weight, no scale: off, not 0 N
     assert ringing_tol({"ringing_tol": 5}, "x.toml", 663.0) == 5.0
     for bad in (-1.0, "loud", True):
         with pytest.raises(OcframeError, match=r"x\.toml: \[solver\] ringing_tol: expected a positive force in N"):

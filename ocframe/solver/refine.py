@@ -281,8 +281,8 @@ def ringing_tol(solver, name, weight):
     """``[solver] ringing_tol`` checked: the ringing (N) above which mesh refinement splits an element
     ("auto", the default: AUTO_RINGING of the body weight ``weight``; "off": never, inf)."""
     tol = solver.get("ringing_tol", "auto")
-    if tol == "auto":
-        return AUTO_RINGING * weight
+    if tol == "auto":  # a weightless model gives it no scale: off, rather than 0 N
+        return AUTO_RINGING * weight if weight > 0 else math.inf
     if tol == "off":
         return math.inf
     if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol > 0:

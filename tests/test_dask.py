@@ -294,9 +294,10 @@ def test_problem_travels_as_text(problem, tmp_path):
     merged = read_merged(problem.resolve(), (problem.resolve(),))
     text = bundle["toml"]
     for name, data in bundle["files"].items():  # a file a plugin option names travels as bytes
-        original = next(f for f in problem.parent.iterdir() if f.is_file() and f.name == name.split("-", 1)[1])
+        # beside the file or in a folder of its own (the flyaway's guess/*.csv), as the file names it
+        original = next(f for f in problem.parent.rglob(name.split("-", 1)[1]) if f.is_file())
         assert data == original.read_bytes()
-        text = text.replace(json.dumps(name), json.dumps(original.name))
+        text = text.replace(json.dumps(name), json.dumps(original.relative_to(problem.parent).as_posix()))
     assert tomllib.loads(text) == {**merged, "name": load_problem(problem).name,
                                    "model": f"model/{Path(load_problem(problem).model_path).name}"}
     here, there = load_problem(problem), load_problem(path)
@@ -318,6 +319,8 @@ def _same_problem(here, there):
             a, b = [(c.plugin, c.options) for c in a], [(c.plugin, c.options) for c in b]
         elif field in ("parameterization", "cost"):
             a, b = (a.plugin, a.options), (b.plugin, _names_of_copies(b.options))
+        elif field == "guess" and isinstance((a or {}).get("from"), str):  # a file, copied by its name
+            a, b = {**a, "from": Path(a["from"]).name}, _names_of_copies(b)
         assert _nan_eq(a, b), field
 
 

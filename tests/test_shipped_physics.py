@@ -55,14 +55,14 @@ def test_the_somersault_on_its_defaults():
 
 @pytest.mark.slow
 def test_the_flyaway_on_its_defaults():
-    """Radau d = 3 (d = 5 in the flight) in knots mode with the mesh rounds: the toe force just
+    """Radau d = 3 (d = 6 in the flight) in knots mode with the mesh rounds: the toe force just
     after the landing impact, which oscillated over the first elements (27 % of the body weight on
-    12 of them), is resolved by the rounds' smaller elements there (measured: 2.0 %); J = 0.228673."""
+    12 of them), is resolved by the rounds' smaller elements there (measured: 2.0 %); the flight's
+    angular momentum drifts by 2.7e-7 (1.9e-6 at degree 5); J = 0.228662."""
     sol = solve(EXAMPLES / "flyaway" / "flyaway.toml")
     assert sol.success
     model = load_model(EXAMPLES / "flyaway" / "gymnast-flyaway.toml")
-    # The flight's drift: 1.9e-6 measured, short of the 1e-6 target (docs/collocation.md).
-    judged = [_judge(part, model, drift=3e-6) for part in sol.phases]
+    judged = [_judge(part, model) for part in sol.phases]
     assert [len(r["flight"]) for r in judged] == [0, 1, 0]
     assert sol.extra["mesh_target"]["reached"]
-    assert sol.objective == pytest.approx(0.228673, rel=1e-3)
+    assert sol.objective == pytest.approx(0.228662, rel=1e-3)

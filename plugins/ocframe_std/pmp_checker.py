@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from ocframe.plugin import OcframeError, Option, Plugin, PluginError, check_options, elementary_max, load_plugin
-from ocframe_std.radau import weights as radau_weights
+from ocframe_std.radau import radau_rule
 
 CLASSES = ("lower", "off", "upper", "interior")
 
@@ -271,10 +271,8 @@ def _radau_weights(times, d):
     their Lagrange functions, as _simpson_weights are for Hermite-Simpson (Garg et al. 2010's
     costate mapping of Legendre-Gauss-Radau collocation: lambda_p / w_p)."""
     t = np.asarray(times, float)
-    b = radau_weights(d)
     w = np.zeros(len(t))
-    for k, h in enumerate(np.diff(t[::d])):
-        w[k * d:k * d + d + 1] += h * b
+    radau_rule(d)(w, np.diff(t[::d]))
     return w
 
 

@@ -109,7 +109,7 @@ def build(ctx, opts, frac):
     # Gauss-Legendre with at least d + 1 points per sub-interval: exact for a product of two of
     # the element's degree-d interpolants (tau^2, q' tau), whatever gauss_points says.
     g = max(opts["gauss_points"], d + 1)
-    tq, elem, s, times, weights_all = interpolated_points(ctx, opts, ends, h, ctimes, _radau_rule(d), g)
+    tq, elem, s, times, weights_all = interpolated_points(ctx, opts, ends, h, ctimes, radau_rule(d), g)
     lag, slope = basis(c, s), basis(c, s, der=1)
     V = len(elem)
     if free:
@@ -142,8 +142,9 @@ def build(ctx, opts, frac):
     return tr
 
 
-def _radau_rule(d):
-    """quadrature = "simpson": the scheme's own rule on its points, Radau's weights."""
+def radau_rule(d):
+    """quadrature = "simpson": the scheme's own rule on its points, Radau's weights, added into
+    ``weights_all`` for elements of lengths ``h`` (the PMP checker's costate reads them too)."""
     b = weights(d)
 
     def add(weights_all, h):

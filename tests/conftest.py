@@ -53,3 +53,15 @@ def assert_build_refused(path, words):
     assert "\n" not in msg
     for w in words:
         assert w in msg, (w, msg)
+
+
+def hermite_simpson(path, overrides=None):
+    """The problem file ``path`` on collocation pinned to Hermite-Simpson without mesh rounds: the
+    transcription a test measured before Radau and the rounds became collocation's defaults (a
+    handstand file's parameter ``scheme`` names the plugin, not the collocation's scheme)."""
+    from ocframe import load_problem
+
+    p = load_problem(path, overrides)
+    p.parameterization.options["scheme"] = "hermite-simpson"
+    p.solver["residual_tol"] = "off"
+    return p

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import hermite_simpson
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -99,10 +100,7 @@ def test_floating_handstand_equals_the_fixed_root_one(N):
     over = {"N": N, "alpha": 1.0, "mode": "knots"}
 
     def fixed_problem():  # on floating.toml's transcription: Hermite-Simpson, no mesh rounds (it pins them)
-        p = load_problem(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})
-        p.parameterization.options["scheme"] = "hermite-simpson"
-        p.solver["residual_tol"] = "off"
-        return p
+        return hermite_simpson(HANDSTAND / "free.toml", {**over, "scheme": "collocation"})
 
     floating_problem = lambda: load_problem(HANDSTAND / "floating.toml", over)  # noqa: E731
     fixed = solve(fixed_problem())
@@ -146,10 +144,8 @@ def test_minimum_time_double_integrator(D):
     rises from it (measured 0 -> 1.37); Radau's T* is tests/test_radau.py's."""
     T = 2 * np.sqrt(D)
 
-    def problem():
-        p = load_problem(DATA / "mintime.toml", {"D": D})
-        p.parameterization.options["scheme"] = "hermite-simpson"
-        return p
+    def problem():  # weightless: its mesh rounds are off on the defaults too
+        return hermite_simpson(DATA / "mintime.toml", {"D": D})
 
     p = problem()
     p.solver["refine"] = 0

@@ -3,6 +3,7 @@ traceback or a lost result, and a failed solve said to be no optimum."""
 from pathlib import Path
 
 import pytest
+from conftest import hermite_simpson
 
 from ocframe import OcframeError, solve
 from ocframe.cli import main
@@ -82,25 +83,14 @@ def _gap(sol):
     return abs(sol.costs["J_e"] - sol.costs["J_e_quadrature"]) / sol.costs["J_e"]
 
 
-def _hermite_simpson(path, overrides):
-    """A handstand file on collocation pinned to the transcription these tests measured:
-    Hermite-Simpson, no mesh rounds (free.toml's parameter scheme names the plugin)."""
-    from ocframe import load_problem
-
-    p = load_problem(path, overrides)
-    p.parameterization.options["scheme"] = "hermite-simpson"
-    p.solver["residual_tol"] = "off"
-    return p
-
-
 @pytest.mark.parametrize("alpha", [0.0, 0.01])
 def test_collocation_work_as_optimized_is_its_dense_grid_value(alpha):
     """Honest collocation: the energetic criterion the optimizer sees (composite Gauss points along
     the elements' interpolants) agrees with |q' tau| integrated on the 50-point grid within 2 %
     (measured 0.3 %); with Simpson's rule on the collocation points it was 20 J against 71 J.
-    Measured on Hermite-Simpson without mesh rounds (_hermite_simpson): on collocation's defaults
+    Measured on Hermite-Simpson without mesh rounds (conftest.hermite_simpson): on the defaults
     the rounds made this test take minutes."""
-    sol = solve(_hermite_simpson(FREE, {"scheme": "collocation", "N": 20, "alpha": alpha, "mode": "knots"}))
+    sol = solve(hermite_simpson(FREE, {"scheme": "collocation", "N": 20, "alpha": alpha, "mode": "knots"}))
     assert sol.success
     assert _gap(sol) < 0.02
     assert not sol.extra.get("warnings")
@@ -120,7 +110,7 @@ def test_a_gamed_quadrature_is_said(tmp_path):
     path = tmp_path / "free.toml"
     path.write_text(FREE.read_text().replace('mode = "$mode"', 'mode = "$mode"\nquadrature = "simpson"')
                     .replace('model = "gymnast.toml"', f'model = "{FREE.parent / "gymnast.toml"}"'))
-    sol = solve(_hermite_simpson(path, {"scheme": "collocation", "N": 10, "alpha": 0.0, "mode": "knots"}))
+    sol = solve(hermite_simpson(path, {"scheme": "collocation", "N": 10, "alpha": 0.0, "mode": "knots"}))
     assert _gap(sol) > 0.02
     assert any("J_e as optimized" in w for w in sol.extra["warnings"])
 

@@ -75,3 +75,20 @@ def test_a_spline_problem_has_no_mesh_rounds():
     sol = solve(DATA / "double_integrator.toml")
     assert sol.success and sol.objective == pytest.approx(6.0, rel=1e-9)
     assert "mesh_refinement" not in sol.extra and "mesh_target" not in sol.extra
+
+
+def test_a_degree_given_to_hermite_simpson_is_said_to_have_no_effect(tmp_path):
+    """A file that names its Radau degree stays usable with scheme = "hermite-simpson" (the shipped
+    somersault's `--set scheme=hermite-simpson` keeps its degree = 5), and the solution says the
+    degree did nothing, where it was taken silently before; degree 3 says nothing."""
+    said = []
+    for degree in (5, 3):
+        p = load_problem(DATA / "pendulum_swingup.toml", {"scheme": "collocation", "N": 6})
+        p.parameterization.options.update(scheme="hermite-simpson", degree=degree)
+        sol = solve(p)
+        assert sol.success
+        said.append([w for w in sol.extra.get("warnings", []) if "degree" in w])
+    assert said[0] == ["option 'degree' = 5 has no effect with scheme = \"hermite-simpson\" (q cubic, q' "
+                       "quadratic on each element); scheme = \"radau\" takes a degree"]
+    assert said[1] == []
+    assert "warnings" not in sol.parameterization  # the warning is the solution's, not a parameter

@@ -45,7 +45,7 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
         build_time_s=built.build_time,
         objective=float(info["obj_val"]),
         parameters=dict(built.problem.parameters),
-        parameterization=dict(tr.info),
+        parameterization={k: v for k, v in tr.info.items() if k != "warnings"},  # those go to the warnings
         hessian=hessian,
         joint_names=list(model.joint_names),
         actuated_names=list(model.actuated_names),
@@ -123,6 +123,8 @@ def _check(built, sol, traj):
                 else:
                     sol.costs[k] = v
     sol.violations = violations
+    for w in built.transcription.info.get("warnings", []):
+        sol.extra.setdefault("warnings", []).append(w)
     found, per_family = path_violations(built, traj)
     worst = (np.max([rel.max(axis=1) for rel, _ in per_family.values()], axis=0) if per_family
              else np.zeros(len(traj["t"])))

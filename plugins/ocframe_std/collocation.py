@@ -126,6 +126,12 @@ def build(ctx, opts):
             **({"mesh": frac.tolist()} if opts["mesh"] else {}),
             **({"gauss_points": opts["gauss_points"], "gauss_intervals": opts["gauss_intervals"]}
                if opts["quadrature"] == "gauss" else {})}
+    if opts["degree"] != 3:
+        # A warning, not a refusal: a file that names its Radau degree stays usable with --set
+        # scheme=hermite-simpson, and nobody takes the solution for one of that degree.
+        info["warnings"] = [f"option 'degree' = {opts['degree']} has no effect with scheme = "
+                            "\"hermite-simpson\" (q cubic, q' quadratic on each element); scheme = \"radau\" "
+                            "takes a degree"]
     tr = Transcription(m, times, sets, weights, sample, ends, info,
                        jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
                        interpolate=interpolate, expressions=expressions, between=between)

@@ -75,9 +75,12 @@ def problem_bundle(problem_path: Path, overrides: dict) -> dict:
     bundle = {"file": problem_path.name, "model": (problem.model_path.name, problem.model_path.read_bytes()),
               "from": None, "model_path": str(problem.model_path)}
     guess = problem.guess or {}
-    if isinstance(guess, dict) and "from" in guess:
-        src = Path(guess["from"])
-        src = src if src.is_absolute() else problem_path.parent / src
+    carried = ("cost", "constraints", "parameterization", "phases")
+    src = Path(guess["from"]) if isinstance(guess, dict) and "from" in guess else None
+    src = src if src is None or src.is_absolute() else problem_path.parent / src
+    if src is not None and src.is_file():  # a CSV of a movement: it travels as a file would
+        carried += ("guess",)
+    elif src is not None:
         try:
             bundle["from"] = _solution_files(src)
         except FileNotFoundError:
@@ -85,7 +88,7 @@ def problem_bundle(problem_path: Path, overrides: dict) -> dict:
                                "solution (solution.json and trajectory.csv); fix the path") from None
         data["guess"] = {**guess, "from": "guess-from"}
     bundle["files"] = {}
-    for key in ("cost", "constraints", "parameterization", "phases"):
+    for key in carried:
         if key in data:
             data[key] = _carry(data[key], problem_path.parent, bundle["files"])
     bundle["toml"] = to_toml(data)

@@ -98,6 +98,8 @@ def test_cost_quadrature_integrates_the_torque_polynomial_squared(d, seed):
 
 
 def test_interpolants_pass_through_the_points_and_are_degree_d():
+    """q, q' of degree d through every point of an element; q'', tau of degree d - 1 through its
+    collocation points alone (radau.algebraic_basis), each point's value its own element's."""
     p = _radau(load_problem(DATA / "passive_swing.toml", {"N": 4}), 3)
     tr = build(p).transcription
     m = tr.model
@@ -109,17 +111,53 @@ def test_interpolants_pass_through_the_points_and_are_degree_d():
     t = tr.times[:P]
     s = tr.sample(t)
     np.testing.assert_allclose(s["q"], [[pyo.value(m.q[i, j]) for j in range(2)] for i in range(P)], atol=1e-12)
-    np.testing.assert_allclose(s["tau"][:, 0], [pyo.value(m.tau[i, 0]) for i in range(P)], atol=1e-12)
-    # a cubic on one element: sample reproduces it between the points, and qddd is the slope of qdd
+    # t = 0 is no collocation point: its torque is the first element's polynomial there (tied)
+    np.testing.assert_allclose(s["tau"][1:, 0], [pyo.value(m.tau[i, 0]) for i in range(1, P)], atol=1e-12)
+    start = radau.algebraic_basis(radau.nodes(3), [0.0])[0]
+    assert s["tau"][0, 0] == pytest.approx(sum(start[i] * pyo.value(m.tau[i, 0]) for i in range(4)), abs=1e-12)
+    # a quadratic on the collocation points of element 1 (points 4, 5, 6): the torque and a
+    # force (interpolate) follow it through the whole element, whatever the value at its start
+    # (point 3, element 0's), and qddd is the slope of the q'' values
     k0, k1 = tr.knots[1], tr.knots[2]
-    cubic = np.polynomial.Polynomial([0.3, -1.0, 2.0, 0.7])
-    for i in range(4):
-        m.qdd[3 + i, 0].set_value(float(cubic(tr.times[3 + i])))
-    x = np.linspace(k0, k1, 9)
-    np.testing.assert_allclose(tr.sample(x)["qdd"][:, 0], cubic(x), atol=1e-12)
-    np.testing.assert_allclose(tr.sample(x[1:-1])["qddd"][:, 0], cubic.deriv()(x[1:-1]), atol=1e-10)
+    quad = np.polynomial.Polynomial([0.3, -1.0, 2.0])
+    for var in (m.tau, m.qdd):
+        for i in range(1, 4):
+            var[3 + i, 0].set_value(float(quad(tr.times[3 + i])))
+        var[3, 0].set_value(50.0)
+    x = np.linspace(k0, k1, 9)[1:]
+    np.testing.assert_allclose(tr.sample(x)["tau"][:, 0], quad(x), atol=1e-12)
+    np.testing.assert_allclose(tr.sample(x[:-1])["qddd"][:, 0], quad.deriv()(x[:-1]), atol=1e-10)
     np.testing.assert_allclose(tr.interpolate(np.array([[pyo.value(m.qdd[i, 0])] for i in range(P)]), x)[:, 0],
-                               cubic(x), atol=1e-12)
+                               quad(x), atol=1e-12)
+    assert tr.sample([k0])["tau"][0, 0] == pytest.approx(50.0)  # the element end: element 0's value
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(1, 5), st.integers(0, 2**31 - 1))
+def test_acceleration_on_the_grid_is_the_slope_of_the_velocity(d, seed):
+    """Wherever the collocation equations hold, q'' on the saved grid is the time derivative of q'
+    on it, between the points too (a jump of q'' at an element end rang through the next element
+    when q'' was interpolated through the previous element's last point)."""
+    p = _radau(load_problem(DATA / "passive_swing.toml", {"N": 3}), d, mesh=[0.0, 0.2, 0.7, 1.0])
+    tr = build(p).transcription
+    m = tr.model
+    rng = np.random.default_rng(seed)
+    D = radau.differentiation_matrix(d)
+    h = np.diff(tr.knots)
+    P = len(tr.sets["dynamics"])
+    qd = rng.normal(size=P)
+    qdd = rng.normal(size=P)  # point 0: no collocation equation reads it
+    for k in range(len(h)):
+        for i in range(1, d + 1):
+            qdd[k * d + i] = D[i] @ qd[k * d:k * d + d + 1] / h[k]
+    for i in range(P):
+        m.qd[i, 0].set_value(float(qd[i]))
+        m.qdd[i, 0].set_value(float(qdd[i]))
+    for a, b in zip(tr.knots[:-1], tr.knots[1:]):
+        x = np.linspace(a, b, 23)[1:-1]
+        e = 1e-6 * (b - a)
+        slope = (tr.sample(x + e)["qd"][:, 0] - tr.sample(x - e)["qd"][:, 0]) / (2 * e)
+        np.testing.assert_allclose(tr.sample(x)["qdd"][:, 0], slope, rtol=1e-6, atol=1e-6 * np.abs(qdd).max())
 
 
 def test_bad_degree_is_an_error():

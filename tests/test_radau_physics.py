@@ -258,18 +258,56 @@ residual_tol = "off"  # the rates are measured per fixed mesh N: no mesh rounds
 """
 
 
-def _flight(tmp_path, stance_model, N):
+FLIGHT_START = (np.array([0.0, 1.0, 0.3, 1.2, -0.4]), np.array([1.0, 3.0, 6.0, -4.0, 5.0]))
+
+
+def _coast(model, T=0.5, steps=1000):
+    """The free flight from FLIGHT_START by classical Runge-Kutta on q'' = -M(q)^-1 (C + G) (C + G:
+    the inverse dynamics at q'' = 0), independent of any transcription: (times, q)."""
+    def f(q, v):
+        bias = model.inverse_dynamics(q[None], v[None], np.zeros((1, len(q))))[0]
+        return v, np.linalg.solve(model.mass_matrix(q[None])[0], -bias)
+
+    h = T / steps
+    q, v = (x.copy() for x in FLIGHT_START)
+    out = [q.copy()]
+    for _ in range(steps):
+        k1 = f(q, v)
+        k2 = f(q + h / 2 * k1[0], v + h / 2 * k1[1])
+        k3 = f(q + h / 2 * k2[0], v + h / 2 * k2[1])
+        k4 = f(q + h * k3[0], v + h * k3[1])
+        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        out.append(q.copy())
+    return np.linspace(0.0, T, steps + 1), np.array(out)
+
+
+@pytest.fixture(scope="module")
+def coasting(stance_model):
+    return _coast(stance_model)
+
+
+def _flight(tmp_path, stance_model, N, coasting):
     """The stance body thrown: 0.5 s of flight, spinning at 6 rad/s, the joints swinging at 4-5 rad/s,
     coasting (tau = 0 is the optimum). The drift of H about the centre of mass and the largest distance
     of the centre of mass from the parabola of its initial position and velocity, on the saved grid
-    (the physics report) and at the element ends (computed here from the model)."""
+    (the physics report) and at the element ends (computed here from the model), and the largest
+    distance of q at the element ends from the Runge-Kutta flight. The guess is that flight, every
+    5 ms: from the file's still posture the path depends on the last bits (79-396 iterations before
+    Radau's torques became the polynomials of their collocation points, and after it a restoration
+    failure at N = 8), which is not what this test measures."""
+    t, q = coasting
+    rows = ["t," + ",".join(f"q_{j}" for j in stance_model.joint_names)]
+    rows += [f"{t[i]:.6f}," + ",".join(f"{x:.12g}" for x in q[i]) for i in range(0, len(t), 10)]
+    (tmp_path / "coast.csv").write_text("\n".join(rows) + "\n")
     path = tmp_path / "flight.toml"
-    path.write_text(FLIGHT.format(model=STANCE))
+    path.write_text(FLIGHT.format(model=STANCE).replace("initial = [0.0, 1.0, 0.3, 1.2, -0.4]",
+                                                        'from = "coast.csv"'))
     p = load_problem(path)
     p.parameterization.options["N"] = N
     sol = solve(p)
     assert sol.success, sol.status_msg
-    assert np.abs(sol.trajectory()["tau"]).max() < 1e-8  # nothing to drive: the free flight
+    assert np.abs(sol.trajectory()["tau"]).max() < 1e-3  # nothing to drive: the free flight (Ipopt stops within 1e-3 N m of tau = 0)
     fl = sol.extra["physics"]["flight"]
     assert len(fl) == 1 and fl[0]["t0"] == 0.0 and fl[0]["t1"] == pytest.approx(0.5)
     model = stance_model
@@ -278,12 +316,14 @@ def _flight(tmp_path, stance_model, N):
     H = model.momentum(tr["q"], tr["qd"])[:, 2]
     c, v = (np.asarray(a) for a in model.point("com", tr["q"], tr["qd"]))
     parabola = c[0] + v[0] * k[:, None] + 0.5 * np.array([0.0, -model.gravity]) * k[:, None] ** 2
+    exact = np.array([np.interp(k, coasting[0], coasting[1][:, j]) for j in range(len(FLIGHT_START[0]))]).T
     return {"grid": fl[0]["angular_momentum"]["relative_drift"], "ends": float(np.ptp(H) / np.abs(H).max()),
             "H": float(H[0]), "com_grid": fl[0]["com"]["max_deviation"],
-            "com_ends": float(np.linalg.norm(c - parabola, axis=1).max())}
+            "com_ends": float(np.linalg.norm(c - parabola, axis=1).max()),
+            "q_ends": float(np.abs(np.asarray(tr["q"]) - exact).max()), "iterations": sol.iterations}
 
 
-def test_flight_keeps_momentum_and_parabola_at_radau_rates(tmp_path, stance_model):
+def test_flight_keeps_momentum_and_parabola_at_radau_rates(tmp_path, stance_model, coasting):
     """H = 54.132 kg m^2/s (the initial state's). Measured (radau d = 3), N = 8 / 16 / 32: relative
     drift of H on the saved grid 6.4e-5 / 8.2e-6 / 6.1e-7 (log2 rates 2.96, 3.75), at the element
     ends 2.4e-6 / 9.7e-8 / 2.8e-9 (4.63, 5.09); the centre of mass off the parabola on the grid
@@ -294,7 +334,10 @@ def test_flight_keeps_momentum_and_parabola_at_radau_rates(tmp_path, stance_mode
     model = stance_model
     x0 = np.array([0.0, 1.0, 0.3, 1.2, -0.4]), np.array([1.0, 3.0, 6.0, -4.0, 5.0])
     H0 = float(model.momentum(x0[0][None], x0[1][None])[0, 2])
-    runs = [_flight(tmp_path, model, N) for N in (8, 16, 32)]
+    runs = [_flight(tmp_path, model, N, coasting) for N in (8, 16, 32)]
+    # the Runge-Kutta flight, to what Ipopt leaves of tau = 0 (measured: 8.4e-5, 4.6e-4, 1.2e-5 rad
+    # for tau up to 1.7e-4 N m at N = 16): an independent integration of the same equations
+    assert max(r["q_ends"] for r in runs) < 1e-3, [r["q_ends"] for r in runs]
     for r in runs:
         assert r["H"] == pytest.approx(H0, rel=1e-9)  # the start is the given state
     ends = np.array([r["ends"] for r in runs])
@@ -364,7 +407,10 @@ def test_cutting_the_pendulum_swing_up_keeps_its_optimum_with_radau(tmp_path, t1
     t = np.linspace(0, T, 31)
     ta, tb = a.trajectory(t), b.trajectory(t)
     assert np.asarray(ta["q"]) == pytest.approx(np.asarray(tb["q"]), abs=1e-5)
-    assert np.asarray(ta["tau"]) == pytest.approx(np.asarray(tb["tau"]), abs=1e-4)
+    # tau may jump at an element end, and the cut is one: there the phases give the later phase's
+    # value, one phase the earlier element's
+    away = np.abs(t - t1) > 1e-9
+    assert np.asarray(ta["tau"])[away] == pytest.approx(np.asarray(tb["tau"])[away], abs=1e-4)
     end_a, end_b = a.phases[-1].trajectory(np.array([T - t1])), b.trajectory(np.array([T]))
     assert np.asarray(end_a["q"]) == pytest.approx(np.asarray(end_b["q"]), abs=1e-9)
     assert np.asarray(end_a["qd"]) == pytest.approx(np.asarray(end_b["qd"]), abs=1e-9)

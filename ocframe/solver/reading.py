@@ -11,7 +11,7 @@ from ocframe.codegen.family import compile_family
 from ocframe.core.errors import OcframeError
 from ocframe.model.physics import physics_report
 from ocframe.results.solution import Solution
-from ocframe.transcription.assembly import restore_unread_torques
+from ocframe.transcription.assembly import restore_extrapolated, restore_unread_torques
 from ocframe.transcription.build import time_scale
 
 
@@ -29,6 +29,7 @@ def read_solution(built, nlp, info, wall, history, hessian, interrupted, familie
     belong to it when the NLP holds more (the other phases of a multi-phase problem)."""
     tr, ctx, model = built.transcription, built.ctx, built.ctx.model
     restore_unread_torques(ctx, tr)
+    restore_extrapolated(tr)
     status = int(info["status"])
     scale = time_scale(built)
     sol = Solution(

@@ -342,10 +342,35 @@ def lay_out_mesh_round(problem, sol, bad):
     if not len(bad):
         return
     frac = np.asarray(sol.knots, float) / sol.duration
+    bad = graded(frac, bad)
     frac = np.sort(np.concatenate([frac, (frac[bad] + frac[bad + 1]) / 2]))
     frac[0], frac[-1] = 0.0, 1.0
     problem.parameterization.options["mesh"] = frac.tolist()
     problem.parameterization.options["N"] = len(frac) - 1
+
+
+#: A mesh round splits, besides the elements it must, every element that would be more than this
+#: many times as long as a neighbour after the split. Without it the flyaway's landing force
+#: rang by 10 % of the body weight in an element of 5 ms beside one of 21 ms however often the
+#: small one was split: the state the long element hands over is the less consistent with the held
+#: contact, and the small one corrects it within its own length.
+GRADING = 2.0
+
+
+def graded(frac, bad):
+    """``bad`` (the elements to halve, of the mesh ``frac``) with the elements that grading adds."""
+    h = np.diff(frac)
+    split = np.zeros(len(h), bool)
+    split[np.asarray(bad, int)] = True
+    while True:
+        after = np.where(split, h / 2, h)
+        longer = np.zeros(len(h), bool)
+        longer[:-1] |= after[:-1] > GRADING * after[1:] * (1 + 1e-9)
+        longer[1:] |= after[1:] > GRADING * after[:-1] * (1 + 1e-9)
+        more = longer & ~split
+        if not more.any():
+            return np.nonzero(split)[0]
+        split |= more
 
 
 def mesh_round_solver(solver):

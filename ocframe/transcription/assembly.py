@@ -76,6 +76,15 @@ class Transcription:
     # interpolated at p.
     expressions: dict = field(default_factory=dict)
     between: dict = field(default_factory=dict)
+    # "dynamics" point -> (indices of other "dynamics" points, coefficients): a point that is no
+    # collocation point (Radau's t = 0), whose auxiliaries declared at the "dynamics" points (contact
+    # forces) ocframe sets after the solve to that combination of the others' (the first element's
+    # polynomial there), for the reports. The solve leaves them to the point's own equations of
+    # motion, which nothing else reads; held to the combination by equations, they made Ipopt
+    # correct the inertia at every other iteration of a stance at rest (18 iterations, J 9e-9,
+    # against 8 and 1e-23).
+    extrapolated: dict = field(default_factory=dict)
+    _extrapolated_aux: list = field(default_factory=list, repr=False)
     # point -> point_vars' answer, cleared where ocframe adds auxiliaries (every family asks for
     # every point, and answering again was a third of a dense build).
     _point_vars: dict = field(default_factory=dict, repr=False)
@@ -86,6 +95,11 @@ class Transcription:
     # a condition held at the knots holds along the elements: true of Hermite-Simpson's cubics, not
     # of a Radau element, whose interior points are variables of their own.
     knots_determine_motion: bool = True
+    # Whether the torques may jump at the element ends (Radau: each element's torques are the
+    # polynomial of its own collocation points). Then a continuous transition into this phase
+    # lets them jump there too, as at any other element end, and a problem cut at an element end
+    # is the same problem.
+    torque_jumps: bool = False
 
     def point_vars(self, ctx: Context, p: int) -> dict:
         """{symbol: Pyomo object} at point p (read only: the answer is shared)."""
@@ -171,11 +185,13 @@ def _place(block, ctx: Context, tr: Transcription, contrib: Contribution, who: s
         _initialize(var, aux, pts, symbols, ctx, tr)
         for i, p in enumerate(pts):
             tr.aux.setdefault(int(p), {}).update({s: var[i, k] for k, s in enumerate(aux.symbols)})
+        pos = {int(p): i for i, p in enumerate(pts)}
         if aux.at == "dynamics" and tr.between:  # along the interpolant at the interpolated points
-            pos = {int(p): i for i, p in enumerate(pts)}
             for p, (idx, coef) in tr.between.items():
                 tr.aux.setdefault(int(p), {}).update({s: sum(float(c) * var[pos[int(i)], k] for i, c in zip(idx, coef)
                                                              if c != 0.0) for k, s in enumerate(aux.symbols)})
+        if aux.at == "dynamics" and tr.extrapolated:
+            tr._extrapolated_aux.append((var, pos, len(aux.symbols)))
         tr._point_vars.clear()
         ctx_syms = tuple(aux.symbols)
         symbols = symbols + ctx_syms
@@ -485,6 +501,15 @@ def restore_unread_torques(ctx: Context, tr: Transcription):
     for i, v in enumerate(pv):
         for a, s in enumerate(ctx.tau):
             v[s].set_value(float(tau[i, a]), skip_validation=True)
+
+
+def restore_extrapolated(tr: Transcription):
+    """The auxiliaries at Transcription.extrapolated's points, set to their combinations."""
+    for var, pos, k in tr._extrapolated_aux:
+        for p, (idx, coef) in tr.extrapolated.items():
+            for j in range(k):
+                value = sum(float(c) * pyo.value(var[pos[int(i)], j]) for i, c in zip(idx, coef))
+                var[pos[int(p)], j].set_value(value, skip_validation=True)
 
 
 def set_scaling(tr: Transcription, ctx: Context):

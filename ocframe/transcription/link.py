@@ -92,9 +92,13 @@ def _continuous(block, before, after, last, first):
     _relax_repeated_holds(before, after)
     block.qd = pyo.Constraint(range(n), rule=lambda _, j: ma.qd[first, j] - mb.qd[last, j] == 0)
     # The torques too: an actuator does not jump because a contact ends or starts, and so a
-    # problem cut into phases at any time is the same problem (tests/test_phases.py).
-    # Both sides fixed (a joint made passive by equal torque bounds, hold_equal_torques): a row
-    # without a variable, which Ipopt would see as a zero row of its Jacobian.
+    # problem cut into phases at any time is the same problem (tests/test_phases.py); unless the
+    # phase's scheme lets them jump at every element end (Transcription.torque_jumps), where the
+    # cut is one more. Both sides fixed (a joint made passive by equal torque bounds,
+    # hold_equal_torques): a row without a variable, which Ipopt would see as a zero row of its
+    # Jacobian.
+    if after.transcription.torque_jumps:
+        return
     block.tau = pyo.Constraint(range(len(before.ctx.tau)), rule=lambda _, a: (
         pyo.Constraint.Skip if getattr(ma.tau[first, a], "fixed", False) and getattr(mb.tau[last, a], "fixed", False)
         else ma.tau[first, a] - mb.tau[last, a] == 0))

@@ -11,9 +11,11 @@ element's d + 1 values, and the collocation equations hold at s_1 ... s_d,
 
 D the differentiation matrix of the Lagrange basis. They are those of the Radau IIA Runge-Kutta
 method of d stages on the first-order system (q, q')' = (q', q''): order 2d - 1 at the element
-ends, d + 1 in between (stage order d). q'' and tau (and contact forces) are the degree-d
-polynomials through their values at the element's points, and the equations of motion hold at
-every point (ocframe adds them at the "dynamics" points, all of them; see build for point 0).
+ends, d + 1 in between (stage order d). q'' and tau (and contact forces) are the degree d - 1
+polynomials through their values at the element's d collocation points: q'' is then the slope of
+q' along the whole element, and a torque or a force may jump at an element end, as the scheme
+lets it (algebraic_basis). The equations of motion hold at every point (ocframe adds them at
+the "dynamics" points, all of them; see build for point 0).
 """
 from __future__ import annotations
 
@@ -54,6 +56,17 @@ def basis(s_nodes, s, der=0):
         else:
             raise ValueError("der must be 0 or 1")
     return out / denom
+
+
+def algebraic_basis(s_nodes, s, der=0):
+    """(len(s), d + 1): the basis of q'', tau and the contact forces at element fractions ``s``:
+    the degree d - 1 Lagrange basis through the element's d collocation points alone (column 0,
+    the element's start, zero). The start of an element is the last collocation point of the one
+    before, and its q'', tau and forces are that element's; taken through it, a jump of tau at an
+    element end (a bang-off-bang switch, a new contact force) rang through the next element as
+    jump x l_0(s), and q'' between the points was not the slope of q'."""
+    out = basis(s_nodes[1:], s, der)
+    return np.hstack([np.zeros((len(out), 1)), out])
 
 
 def differentiation_matrix(d):
@@ -110,21 +123,25 @@ def build(ctx, opts, frac):
     # the element's degree-d interpolants (tau^2, q' tau), whatever gauss_points says.
     g = max(opts["gauss_points"], d + 1)
     tq, elem, s, times, weights_all = interpolated_points(ctx, opts, ends, h, ctimes, radau_rule(d), g)
-    lag, slope = basis(c, s), basis(c, s, der=1)
+    lag, alg, alg_slope = basis(c, s), algebraic_basis(c, s), algebraic_basis(c, s, der=1)
     V = len(elem)
     if free:
         _free_collocation(m, ctx, frac, D, knots)
     else:
         _fixed_collocation(m, h, D, n)
-    expressions, between = _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free)
-    # The equations of motion hold at every point, point 0 included, although there q'' and tau
-    # enter no collocation equation (s = 0 of the first element is no Radau point). Held there,
-    # they add no condition on the motion (q, q'), so the order of the scheme stays; without them
-    # q''(0) would be a free number, yet it is what the "initial" rows read (the giant circle's
-    # q''(0) = 0: static balance) and the first value of the q'' and tau interpolants, which the
-    # cost and the physics report evaluate. With them, q''(0) is the acceleration the torque tau(0)
-    # gives the state at t = 0. (q''(0) = the slope of the q' polynomial as well would be one
-    # condition too many on a passive coordinate's row.)
+    expressions, between = _interpolated_values(m, ctx, h, elem, lag, alg, alg_slope, d, P, free)
+    # t = 0 is no collocation point: its torques are the first element's polynomial at s = 0
+    # (an equation each; free, they and q''(0) are a direction nothing in a stance's cost or
+    # constraints sees, and Ipopt's restoration failed on it), its contact forces are set so after
+    # the solve (Transcription.extrapolated). The equations of motion hold there too: they give
+    # q''(0), which the "initial" rows read (q''(0) = 0: a static start) and which adds no
+    # condition on the motion (q, q'), so the order of the scheme stays; q''(0) held to the slope of
+    # q' as well would be one condition too many on a passive coordinate's row.
+    start = algebraic_basis(c, [0.0])[0]
+    extrapolated = {0: (np.arange(1, d + 1), start[1:])}
+    if len(ctx.tau):
+        m.tau_start = pyo.Constraint(range(len(ctx.tau)), rule=lambda _, a: m.tau[0, a] == sum(
+            float(w) * m.tau[i, a] for i, w in zip(*extrapolated[0])))
     sets = point_sets(opts, knots, times, P, len(tq))
     start_points(m, ctx, ctimes)
     sample, interpolate = _evaluators(m, ctx, ends, h, c, free)
@@ -136,6 +153,7 @@ def build(ctx, opts, frac):
     tr = Transcription(m, times, sets, weights_all, sample, ends, info,
                        jerk_components=() if free else ("jerk",) + (("qddd_i",) if V else ()),
                        interpolate=interpolate, expressions=expressions, between=between,
+                       extrapolated=extrapolated, torque_jumps=True,
                        knots_determine_motion=d == 1)  # degree 1: the element is its two ends
     if free:
         tr.duration_var = m.T
@@ -187,22 +205,24 @@ def _fixed_collocation(m, h, D, n):
 
         m.add_component(f"radau_{name}", pyo.Constraint(range(N), range(1, d + 1), J, rule=row))
 
-    # Jerk: the slope of the element's q'' polynomial (at a shared element end, the mean of the
-    # two elements' slopes: q'' is only continuous there).
+    # Jerk: the slope of the element's q'' polynomial (algebraic_basis; at a shared element end,
+    # the mean of the two elements' slopes).
+    Da = algebraic_basis(nodes(d), nodes(d), der=1)
+
     def jerk(_, p, j):
         a = m.qdd
         sides = []
         k, i = divmod(p, d)
         if k < N:  # the element starting at or containing p
-            sides.append(sum(float(D[i, l]) * a[k * d + l, j] for l in range(d + 1)) / float(h[k]))
+            sides.append(sum(float(Da[i, l]) * a[k * d + l, j] for l in range(1, d + 1)) / float(h[k]))
         if i == 0 and k > 0:  # the end of the element before
-            sides.append(sum(float(D[d, l]) * a[(k - 1) * d + l, j] for l in range(d + 1)) / float(h[k - 1]))
+            sides.append(sum(float(Da[d, l]) * a[(k - 1) * d + l, j] for l in range(1, d + 1)) / float(h[k - 1]))
         return m.qddd[p, j] == sum(sides) / len(sides)
 
     m.jerk = pyo.Constraint(range(P), J, rule=jerk)
 
 
-def _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free):
+def _interpolated_values(m, ctx, h, elem, lag, alg, alg_slope, d, P, free):
     """Values at the interpolated points: linear Expressions along the interpolants, as
     Transcription.expressions and .between."""
     n, na, V = len(ctx.q), len(ctx.tau), len(elem)
@@ -220,16 +240,16 @@ def _interpolated_values(m, ctx, h, elem, lag, slope, d, P, free):
         # duration, unlike Hermite-Simpson's integral of q', which needs h).
         m.q_i = pyo.Expression(range(V), J, initialize=along("q", lag, n))
         m.qd_i = pyo.Expression(range(V), J, initialize=along("qd", lag, n))
-        m.qdd_i = pyo.Expression(range(V), J, initialize=along("qdd", lag, n))
-        m.tau_i = pyo.Expression(range(V), range(na), initialize=along("tau", lag, na))
+        m.qdd_i = pyo.Expression(range(V), J, initialize=along("qdd", alg, n))
+        m.tau_i = pyo.Expression(range(V), range(na), initialize=along("tau", alg, na))
         if not free:
-            m.qddd_i = pyo.Expression(range(V), J, initialize=along("qdd", slope / h[elem][:, None], n))
+            m.qddd_i = pyo.Expression(range(V), J, initialize=along("qdd", alg_slope / h[elem][:, None], n))
         for v in range(V):
             expressions[P + v] = {
                 "q": [m.q_i[v, j] for j in J], "qd": [m.qd_i[v, j] for j in J],
                 "qdd": [m.qdd_i[v, j] for j in J], "tau": [m.tau_i[v, a] for a in range(na)],
                 **({} if free else {"qddd": [m.qddd_i[v, j] for j in J]})}
-    between = {P + v: (first[v] + np.arange(d + 1), lag[v]) for v in range(V)}
+    between = {P + v: (first[v] + np.arange(d + 1), alg[v]) for v in range(V)}  # contact forces: algebraic
     return expressions, between
 
 
@@ -245,22 +265,36 @@ def _evaluators(m, ctx, ends, h, c, free):
     def locate(t):
         return locate_in_elements(ends, t, scale())
 
+    def locate_left(t):
+        """locate, but an inner element end in the element it ends: q'' and tau may jump there,
+        and the point's own values are that element's."""
+        k, s, hk = locate(t)
+        back = (s <= 1e-9) & (k > 0)  # an element end given by a sum of times: its rounding decides nothing
+        k = np.where(back, k - 1, k)
+        return k, np.where(back, 1.0, s), np.where(back, h[k] * scale(), hk)
+
     def combine(bas, values, k):
         """Per time, sum_i bas[:, i] * values at the i-th point of its element."""
         return sum(bas[:, i:i + 1] * values[d * k + i] for i in range(d + 1))
 
     def interpolate(values, t):
-        """Pointwise values at the points (the "dynamics" set) along the element's degree-d polynomial."""
-        k, s, _ = locate(t)
-        return combine(basis(c, s), np.asarray(values, float), k)
+        """Pointwise values at the points (the "dynamics" set: forces, wrenches) along the element's
+        algebraic polynomial (algebraic_basis)."""
+        k, s, _ = locate_left(t)
+        return combine(algebraic_basis(c, s), np.asarray(values, float), k)
 
     def sample(t):
         val = {key: np.array([[pyo.value(var[p, j]) for j in cols] for p in range(P)]).reshape(P, len(cols))
                for key, var, cols in (("q", m.q, J), ("qd", m.qd, J), ("qdd", m.qdd, J), ("tau", m.tau, range(na)))}
-        k, s, hk = locate(t)
-        lg = basis(c, s)
-        out = {key: combine(lg, val[key], k) for key in ("q", "qd", "qdd", "tau")}
-        out["qddd"] = combine(basis(c, s, der=1), val["qdd"], k) / hk[:, None]
+        k, s, _ = locate(t)
+        out = {key: combine(basis(c, s), val[key], k) for key in ("q", "qd")}
+        k, s, hk = locate_left(t)
+        out["tau"] = combine(algebraic_basis(c, s), val["tau"], k)
+        # q'' the slope of q' (also the polynomial of the q'' values where the collocation
+        # equations hold): the motion's own acceleration, so that the residual on the saved grid
+        # is the scheme's error along the motion it returns.
+        out["qdd"] = combine(basis(c, s, der=1), val["qd"], k) / hk[:, None]
+        out["qddd"] = combine(algebraic_basis(c, s, der=1), val["qdd"], k) / hk[:, None]
         return out
 
     return sample, interpolate

@@ -388,8 +388,8 @@ qd = 0.0
 def test_cutting_the_pendulum_swing_up_keeps_its_optimum_with_radau(tmp_path, t1):
     """tests/test_phases.py's cut of the pendulum swing-up (T = 1.5 s), with Radau d = 3: the two
     phases of 4 elements each against one phase on the same 8 elements (the cut one of its element
-    ends). Measured: J = 7.09981 / 7.09930 (t1 = 0.35 / 0.9), equal to 2.7e-13 / 7e-16 relative; q on
-    the way within 3e-14 / 5.5e-9, tau within 1.5e-12 / 3.2e-8."""
+    ends). Measured: J = 7.102075 / 7.101318 (t1 = 0.35 / 0.9), equal to 1e-14 / 2e-16 relative; q on
+    the way within 3e-14 / 7e-16, tau away from the cut within 1.3e-13 / 4e-15."""
     T = 1.5
     mid = -np.pi / 2 + np.pi * t1 / T
     phased = tmp_path / "phased.toml"

@@ -33,11 +33,13 @@ def test_dense_mode_has_no_violation_between_knots(alpha):
 @pytest.mark.slow
 def test_main_command_problem_is_dense_and_valid():
     """What `ocframe solve` with no argument solves: constrained.toml on its own defaults is a dense
-    solve whose every path constraint holds on the grid, at the optimum dense mode reached before
-    dense was the default (J = 0.5710) or better (0.5658 held near the bounds)."""
+    solve from the file's guess whose every path constraint holds on the grid, at J = 0.558674:
+    the optimum OpenBLAS's Haswell, Sandybridge and Nehalem kernels all reach from that start (393,
+    372, 370 iterations; from a knots-mode start they reached 0.559364, 0.558939, 0.558580), below
+    the 0.5710 dense mode reached before it was the default."""
     sol = solve(CONSTRAINED)
     assert sol.status in (0, 1), sol.status_msg
     assert sol.parameterization["mode"] == "dense" and sol.parameters["alpha"] == 0.01
-    assert sol.extra["dense_start"]["used"]
+    assert "dense_start" not in sol.extra  # no knots-mode start: the file says dense_start = "guess"
     assert max(v["relative"] for v in sol.violations.values()) <= 1e-6
-    assert sol.costs["J"] <= 0.5710 * (1 + 1e-3)
+    assert sol.costs["J"] == pytest.approx(0.558674, rel=1e-4)

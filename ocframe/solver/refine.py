@@ -84,7 +84,10 @@ def refine_dense(stage, sol, progress, base_iterations=0):
         holds = [problem.hold for problem in stage.problems]
         if any(h is not None for h in holds):
             history[-1]["held_pieces"] = {f: sum(map(len, v)) for h in holds if h is not None for f, v in h.items()}
-        new_holds = [h if h is None else held_pieces(part, h, margin, tol)
+        # From a dense start at the guess every row is held at first; from the first optimum on,
+        # near its bound only, as from a knots-mode start (rows far from their bounds have zero
+        # multipliers: dropping them leaves the optimum one).
+        new_holds = [h if h is None and not math.isfinite(margin) else held_pieces(part, h, margin, tol)
                      for h, part, margin in zip(holds, parts, margins)]
         # Held on the whole grid, the optimum stays one when more rows come within the margin of
         # their bounds: rows it satisfies, with zero multipliers, leave it a KKT point.

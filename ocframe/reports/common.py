@@ -56,9 +56,10 @@ class Loaded:
         bits = [s.problem]
         if "alpha" in p:
             bits.append(f"α = {short(p['alpha'])}")
-        n = p.get("N", (s.parameterization or {}).get("N"))
+        # The mesh the solution is on: the mesh rounds may have split the file's N elements.
+        given, n = p.get("N"), (s.parameterization or {}).get("N", p.get("N"))
         if n is not None:
-            bits.append(f"N = {n}")
+            bits.append(f"N = {n}" + (f" (from {given})" if given is not None and given != n else ""))
         costs = [f"{k} = {short(s.costs[k])}" for k in ("J_s", "J_e") if finite(s.costs.get(k))]
         if not costs and finite(s.costs.get("J")):
             costs = [f"J = {short(s.costs['J'])}"]
